@@ -14,14 +14,12 @@ import threading
 import time
 from typing import Mapping, Optional, TextIO
 
-from datagen.progress import LOG_INTERVAL_S
+from monorec.progress import BAR_WIDTH, LABEL_WIDTH, LOG_INTERVAL_S, eta_text, render_bar, stream_is_tty
 
 from workflows.execute import CACHED, COMPUTED, FAILED, Outcome
 from workflows.report import RunReport
 
 TTY_REFRESH_S = 0.5  # redraw period of the live bars
-BAR_WIDTH = 24
-LABEL_WIDTH = 12
 FAILURES_LISTED = 10  # failures named in the summary; the report has them all
 
 
@@ -54,7 +52,7 @@ class RunProgress:
     ):
         self.stream = stream or sys.stderr
         self.enabled = enabled
-        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.tty = enabled and stream_is_tty(self.stream)
         self.interval_s = interval_s
         self.counts = {name: _StageCount(n) for name, n in totals.items() if n}
         self.start = time.monotonic()
@@ -100,20 +98,12 @@ class RunProgress:
         """``moving       [######------] 12/30  3.10/s  ETA 6s  4 cached``"""
         now = time.monotonic() if now is None else now
         c = self.counts[name]
-        frac = c.done / c.total if c.total else 1.0
-        filled = int(round(frac * BAR_WIDTH))
-        bar = "#" * filled + "-" * (BAR_WIDTH - filled)
         # Rate of computed tasks only: cached ones arrive at once and say nothing of speed.
         elapsed = (c.last_done if c.done >= c.total and c.last_done else now) - self.start
         rate = c.computed / elapsed if elapsed > 0 else 0.0
-        if c.done >= c.total:
-            eta = f"done in {elapsed:.1f}s"
-        elif rate > 0:
-            eta = f"ETA {(c.total - c.done) / rate:.0f}s"
-        else:
-            eta = "ETA ?"
+        eta = f"done in {elapsed:.1f}s" if c.done >= c.total else eta_text(c.total - c.done, rate)
         extra = "".join(f"  {n} {what}" for n, what in ((c.cached, "cached"), (c.failed, "failed")) if n)
-        return f"{name:<{LABEL_WIDTH}} [{bar}] {c.done}/{c.total}  {rate:.2f}/s  {eta}{extra}"
+        return f"{name:<{LABEL_WIDTH}} {render_bar(c.done, c.total, BAR_WIDTH)} {c.done}/{c.total}  {rate:.2f}/s  {eta}{extra}"
 
     def _tick(self) -> None:
         period = TTY_REFRESH_S if self.tty else self.interval_s

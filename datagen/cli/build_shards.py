@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 from typing import Iterator, Optional
 
+from monorec.progress import Progress
+
 from datagen.cli.common import (
     EXIT_FAILED,
     CommandError,
@@ -20,7 +22,6 @@ from workflows.cli_options import add_cluster_options, cluster_from_args
 from workflows.cache import work_dir_lock
 from workflows.cluster import connect
 
-from datagen.progress import Progress
 from datagen.shards import BuildSummary, ShardBuildError, plan_build, run_plan
 
 BYTES_PER_MB = 1e6

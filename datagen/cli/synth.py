@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from monorec.progress import Progress
+
 from datagen.cli.common import CommandError
-from datagen.progress import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 
 from monorec.data import ShardError
+from monorec.progress import Progress
 
 from datagen.cli.common import EXIT_FAILED, CommandError
-from datagen.progress import Progress
 from datagen.shards import VerifyReport, verify_shards
 
 MAX_LISTED = 50  # bad samples printed; the rest are counted

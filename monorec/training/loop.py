@@ -24,7 +24,7 @@ from monorec.config import LossConfig, TrainDataConfig, TrainerConfig
 from monorec.metrics import depth_metrics, mask_metrics
 from monorec.training import checkpointing
 from monorec.training.logs import RunLogs
-from monorec.training.progress import Progress
+from monorec.training.progress import EpochProgress
 from monorec.training.sampling import epoch_batches, loader_seed
 from monorec.training.stages import StageSpec
 
@@ -157,8 +157,8 @@ class Trainer:
         batches = epoch_batches(len(self.train_set), self.data.batch_size, self.trainer.steps_per_epoch, self.seed, epoch)
         start = self.state.batch_in_epoch
         totals = Means(self.state.epoch_totals if start else None)
-        progress = Progress(f"epoch {epoch}/{self.trainer.epochs}", len(batches), done=start,
-                            enabled=self.trainer.progress)
+        progress = EpochProgress(f"epoch {epoch}/{self.trainer.epochs}", len(batches), done=start,
+                                 enabled=self.trainer.progress)
         lr = self.optimizer.param_groups[0]["lr"]
         started = time.monotonic()
         samples = 0
@@ -176,7 +176,7 @@ class Trainer:
             samples += n
             self.state.step += 1
             self.state.batch_in_epoch += 1
-            progress.update(1, n, values["loss"])
+            progress.step(1, n, values["loss"])
             self.logs.step({"step": self.state.step, "epoch": epoch, "lr": lr, **{k: values[k] for k in terms}})
             if self._capped() and self.state.batch_in_epoch < len(batches):
                 progress.close()

@@ -100,5 +100,5 @@ def build_07(root, out):
     """build-masks on all of 07 (000000 and 168-170) with random-weight Mask R-CNN at a small internal size."""
     return main(["build-masks", "--config", CONFIG, "--dataset", str(root), "--sequences", "07", "--out", str(out),
                  "--workers", "0", "--device", "cpu", *KITTI, "--set", "instances.backend=maskrcnn",
-                 "--set", "instances.maskrcnn.random_weights=true", "--set", "instances.maskrcnn.min_size=256",
-                 "--set", "instances.maskrcnn.max_size=512"])
+                 "--set", "instances.maskrcnn.random_weights=true", "--set", "instances.maskrcnn.min_size=64",
+                 "--set", "instances.maskrcnn.max_size=128"])

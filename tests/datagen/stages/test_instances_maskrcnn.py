@@ -9,7 +9,12 @@ from monorec.config import load_config
 from datagen.stages.instances_maskrcnn import COCO_CATEGORIES, MaskRCNNInstances, coco_category_ids
 from datagen.weights import WeightsError
 
-TINY = dict(min_size=64, max_size=128)
+# A small internal size, below the test images: the masks are scaled back up to them.
+TINY = dict(min_size=32, max_size=64)
+# The mask head runs once per detection and dominates a CPU forward pass:
+# random weights with score threshold 0 give ~80 detections per image, and a
+# handful exercise the same mask path.
+FEW_DETECTIONS = 8
 
 
 ALL_CLASSES = tuple(sorted(set(COCO_CATEGORIES) - {"__background__", "N/A"}))
@@ -45,12 +50,12 @@ def test_class_name_mapping():
 
 
 def test_random_weight_plumbing(tiny_images):
-    everything = build(ALL_CLASSES, batch_size=2)
+    everything = build(ALL_CLASSES, batch_size=2, detections_per_image=FEW_DETECTIONS)
     out = everything(tiny_images)
     assert len(out) == 2
     for inst, img in zip(out, tiny_images):
         n = len(inst)
-        assert n > 0, "random weights with score_threshold 0 should detect something"
+        assert 0 < n <= FEW_DETECTIONS, "random weights with score_threshold 0 should detect something"
         assert inst.masks.shape == (n, *img.shape[:2]) and inst.masks.dtype == bool
         assert inst.scores.dtype == np.float32 and np.all(np.diff(inst.scores) <= 0)
         assert inst.ids.dtype == np.int64 and inst.ids.tolist() == list(range(1, n + 1))
@@ -59,7 +64,8 @@ def test_random_weight_plumbing(tiny_images):
     # Same seed, same weights: keeping two of the detected classes keeps exactly
     # their detections, in the same order.
     seen = sorted(set(out[0].classes))[:2]
-    some = build(tuple(seen), batch_size=2)(tiny_images)
+    some = build(tuple(seen), batch_size=2, detections_per_image=FEW_DETECTIONS)(tiny_images)
+    assert 0 < sum(map(len, some)) < sum(map(len, out)), "the class filter should keep some and drop some"
     for inst, full in zip(some, out):
         keep = [i for i, c in enumerate(full.classes) if c in seen]
         assert inst.classes == tuple(full.classes[i] for i in keep)
