@@ -8,7 +8,7 @@ pure stage function of :mod:`datagen.stages`:
 |---|---|---|---|
 | instances | frame | keyframe image (or instance PNG) | :class:`Instances` |
 | depth | frame | keyframe, temporal frames, stereo frame | :class:`DepthMaps` |
-| moving | frame | images, depth of t (and of t' for ``moving.occlusion``) | :class:`MovingEvidence` |
+| moving | frame | images, depth of t (and of t' for ``moving.occlusion``), instances (of t' too for ``moving.silhouette``) | :class:`MovingEvidence` |
 | match | frame | instances and moving of t-1, t, t+1 | :class:`FrameDecision` |
 | export | sequence | match (and, for previews, instances/depth/moving) of every frame | mvobj_mask, index_mask.json, aux |
 
@@ -248,7 +248,10 @@ def compute_moving(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> M
     views = read_views(ctx.reader(sequence), frame_id, cfg)
     neighbours = {f: inputs[("depth", f)] for s, f in inputs if s == "depth" and f != frame_id}
     instances = inputs[("instances", frame_id)] if ("instances", frame_id) in inputs else None
-    return moving_evidence(views, inputs[("depth", frame_id)], perceptual_model(ctx), cfg.moving, neighbours, instances)
+    others = {f: inputs[("instances", f)] for s, f in inputs if s == "instances" and f != frame_id}
+    return moving_evidence(
+        views, inputs[("depth", frame_id)], perceptual_model(ctx), cfg.moving, neighbours, instances, others
+    )
 
 
 @dataclass(frozen=True)
@@ -417,8 +420,9 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
     """The five stages of ``build-masks`` for this config.
 
     The moving stage consumes the depth of the temporal frames only when
-    ``moving.occlusion`` needs it; export consumes instances, depth and moving
-    only when it writes previews.
+    ``moving.occlusion`` needs it, and their instances only for
+    ``moving.silhouette``; export consumes instances, depth and moving only
+    when it writes previews.
     """
     offsets = neighbour_offsets(config.data.frame_count)
     moving_inputs = [StageInput("depth")]
@@ -426,6 +430,8 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
         moving_inputs.append(StageInput("depth", offsets, optional=True))
     if config.moving.pooling == "instance":
         moving_inputs.append(StageInput("instances"))
+    if config.moving.silhouette:
+        moving_inputs.append(StageInput("instances", offsets, optional=True))
     export_inputs = [StageInput("match", optional=True)]
     if config.export.previews:
         export_inputs += [StageInput(s, optional=True) for s in ("instances", "depth", "moving")]

@@ -246,6 +246,16 @@ class MovingConfig:
     min_texture: float = _f(0.0, "errors e1, e2 count only where the keyframe's 3x3 grey standard deviation (0..1) reaches this (0 = everywhere, paper)", ge=0, le=0.5)
     pooling: Literal["pixel", "instance"] = _f("pixel", "apply the rule per pixel (paper) or to each instance's mean errors and median depth ratio")
     pool_min_pixels: int = _f(5, "instance pooling: valid pixels a criterion needs within an instance", ge=1)
+    silhouette: bool = _f(False, "instance pooling: a further criterion, the share of an instance's pixels that the camera motion alone (at D_t^S) moves off its outline in t' (texture-free; paper: off)")
+    silhouette_threshold: float = _f(0.2, "silhouette criterion: largest leave share over the temporal frames above this is evidence", ge=0, le=1)
+    silhouette_erosion: int = _f(1, "silhouette criterion: pixels removed from each mask outline first (mask uncertainty)", ge=0, le=16)
+    silhouette_disparity_tolerance: float = _f(1.0, "silhouette criterion: a pixel leaves only if it does for every static depth within this stereo disparity (pixels) of D_t^S", ge=0)
+    silhouette_min_pixels: int = _f(20, "silhouette criterion: counted pixels a temporal frame needs to give a share", ge=1)
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.silhouette and self.pooling != "instance":
+            return [("silhouette", "needs pooling: instance (it is a criterion on whole instances)")]
+        return []
 
 
 @dataclass(frozen=True)

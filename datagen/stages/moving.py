@@ -41,6 +41,11 @@ Options beyond the paper (off by default):
   :func:`instance_votes`) instead of pixel by pixel; every pixel of an
   instance then gets the instance's decision. Pixels outside instances keep
   the per-pixel rule (they never enter a mask, only the previews).
+* ``moving.silhouette`` (with instance pooling): a fourth criterion, the
+  share of the instance's pixels that the camera motion alone moves off its
+  outline in a temporal frame (:mod:`datagen.stages.silhouette`); it needs
+  no texture and uses the temporal frames' instances. It votes like the
+  others (``min_votes`` of the valid criteria).
 
 The stage is a pure function of images, poses, depths and a perceptual error
 (:class:`~datagen.stages.perceptual.PerceptualError`).
@@ -48,7 +53,7 @@ The stage is a pure function of images, poses, depths and a perceptual error
 
 from __future__ import annotations
 
-from typing import Mapping, Optional, Union
+from typing import Mapping, Optional, Sequence, Union
 
 import numpy as np
 import torch
@@ -58,6 +63,7 @@ from monorec.config import MovingConfig
 from monorec.geometry import backproject, normalize_pixels, project, relative_pose, warp_frame
 
 from datagen.stages.perceptual import PerceptualError
+from datagen.stages.silhouette import silhouette_leave
 from datagen.stages.types import DepthMaps, Instances, MovingEvidence
 from datagen.stages.views import KeyframeViews, matrix, unit_image
 
@@ -240,6 +246,7 @@ def instance_votes(
     min_pixels: int,
     min_votes: int,
     min_valid: int,
+    instance_criteria: Sequence[tuple[np.ndarray, float]] = (),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The 2-of-3 rule on instance statistics instead of single pixels (``moving.pooling: instance``).
 
@@ -259,6 +266,9 @@ def instance_votes(
         thresholds: t1, t2 (perceptual units) and the depth value's threshold.
         min_pixels: valid pixels a criterion needs within an instance.
         min_votes, min_valid: as in :func:`combine_votes`, per instance.
+        instance_criteria: further criteria given per instance: ``(values,
+            threshold)`` with values (N,) float (NaN: not valid for that
+            instance); each holds where the value exceeds its threshold.
 
     Returns:
         moving: (H, W) bool, pixels of instances voted moving;
@@ -273,7 +283,7 @@ def instance_votes(
     t1, t2, t3 = thresholds
     values = (errors[0], errors[1], depth_value)
     # One pass per instance (not per pixel): N is small, and a median needs the instance's pixels.
-    for mask in masks:
+    for i, mask in enumerate(masks):
         votes = n_valid = 0
         for k, (v, ok) in enumerate(zip(values, valid)):
             pixels = v[mask & ok]
@@ -284,6 +294,10 @@ def instance_votes(
                 votes += bool(pixels.mean() > (t1, t2)[k])
             else:
                 votes += bool(abs(float(np.median(pixels))) > t3)
+        for per_instance, threshold in instance_criteria:
+            if np.isfinite(per_instance[i]):
+                n_valid += 1
+                votes += bool(per_instance[i] > threshold)
         decided = n_valid >= min_valid
         evidence[mask] = decided
         moving[mask] = decided and votes >= min(min_votes, n_valid) and votes > 0
@@ -297,6 +311,7 @@ def moving_evidence(
     moving: MovingConfig,
     neighbour_depths: Optional[Mapping[int, DepthMaps]] = None,
     instances: Optional[Instances] = None,
+    neighbour_instances: Optional[Mapping[int, Instances]] = None,
 ) -> MovingEvidence:
     """The moving stage of one keyframe.
 
@@ -309,6 +324,8 @@ def moving_evidence(
             for ``moving.occlusion: static_depth`` (frames missing from it are
             not checked).
         instances: the keyframe's instances, for ``moving.pooling: instance``.
+        neighbour_instances: frame id -> :class:`Instances` of temporal
+            frames, for ``moving.silhouette`` (frames missing from it are not used).
 
     Returns:
         :class:`MovingEvidence` with the three error maps, their validity,
@@ -353,10 +370,20 @@ def moving_evidence(
             depth_threshold = float(np.log(moving.depth_ratio_threshold))
         else:
             depth_value, depth_threshold = difference, moving.inverse_depth_threshold
+        extra = []
+        if moving.silhouette:
+            others = [None if neighbour_instances is None else neighbour_instances.get(i) for i in views.frame_ids]
+            leave = silhouette_leave(
+                views, depth, instances, others, None if occluded is None else occluded.cpu().numpy(),
+                erosion=moving.silhouette_erosion, disparity_tolerance=moving.silhouette_disparity_tolerance,
+                min_pixels=moving.silhouette_min_pixels,
+            )
+            extra.append((leave, moving.silhouette_threshold))
         pooled, pooled_evidence, covered = instance_votes(
             (e1, e2), depth_value, (ok1, ok2, ok3), instances.masks,
             thresholds=(perceptual.stereo_threshold, perceptual.temporal_threshold, depth_threshold),
             min_pixels=moving.pool_min_pixels, min_votes=moving.min_votes, min_valid=moving.min_valid_criteria,
+            instance_criteria=extra,
         )
         is_moving = np.where(covered, pooled, is_moving)
         evidence = np.where(covered, pooled_evidence, evidence)
