@@ -159,7 +159,9 @@ def silhouette_leave(
         hits = usable & (centre > 0) & (other_classes[np.maximum(centre, 0)] == classes[index])
         counts = np.zeros((n, len(others) + 1), np.int64)
         np.add.at(counts, (index[hits], centre[hits]), 1)
-        match = np.where(counts[:, 1:].max(axis=1) > 0, counts[:, 1:].argmax(axis=1) + 1, -2)
+        match = np.full(n, -2)  # no match (also when t' has no instances at all)
+        if len(others):
+            match = np.where(counts[:, 1:].max(axis=1) > 0, counts[:, 1:].argmax(axis=1) + 1, -2)
         on_match = centre == match[index]
         leaves = np.all([s == BACKGROUND for s in seen], axis=0)
         beside = np.all([(s == BACKGROUND) | (s == match[index]) for s in seen], axis=0)
