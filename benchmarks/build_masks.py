@@ -46,8 +46,8 @@ CASES = {
 STAGES = ("instances", "depth", "moving", "match", "export")
 
 
-def run_case(dataset: Path, overrides: list[str], out: Path):
-    """One build-masks run in this process; returns the workflows RunReport."""
+def run_case(dataset: Path, overrides: list[str], out: Path, threads: int):
+    """One build-masks run in this process with ``threads`` CPU threads per stage task; returns its RunReport."""
     from datagen.mask_checks import check_all
     from datagen.mask_pipeline import mask_specs, plan_frames
     from datagen.readers import open_sequences
@@ -55,7 +55,8 @@ def run_case(dataset: Path, overrides: list[str], out: Path):
     from workflows import ClusterOptions, RunContext, RunOptions, RunPlan, run_stages
     from workflows.plan import SequencePlan
 
-    cfg = load_config(CONFIG, overrides)
+    # NOTE: stage tasks run with workflow.threads (datagen/threads.py), not the process's thread count.
+    cfg = load_config(CONFIG, [*overrides, f"workflow.threads={threads}"])
     readers = open_sequences(dataset, ["00"], cfg.data)
     frames, _ = plan_frames(readers, cfg)
     check_all(readers, frames, cfg)
@@ -70,7 +71,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=8)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--threads", type=int, default=2, help="torch threads (the target machine has 2 cores)")
+    p.add_argument("--threads", type=int, default=2, help="torch/OpenCV threads per stage task (workflow.threads; the target machine has 2 cores)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     args = p.parse_args()
@@ -91,7 +92,7 @@ def main() -> int:
             fps = []
             for r in range(args.repeats):
                 worker_state.clear()  # models are built anew, as in a fresh process
-                report = run_case(dataset, CASES[case], Path(tmp) / f"{case}-{r}")
+                report = run_case(dataset, CASES[case], Path(tmp) / f"{case}-{r}", args.threads)
                 if report.status != "ok":
                     print(f"{case}: run failed ({report.status})", file=sys.stderr)
                     return 1
@@ -104,7 +105,7 @@ def main() -> int:
                 fps.append(report.frames / report.wall_s)
             rows.append((case, {s: statistics.median(v) for s, v in per_stage.items() if v},
                          {s: statistics.median(v) for s, v in setup.items() if v}, statistics.median(fps)))
-    print(f"build-masks on the CPU ({args.threads} torch threads), {args.frames} frames of {SIZE[1]}x{SIZE[0]}, "
+    print(f"build-masks on the CPU (workflow.threads={args.threads}), {args.frames} frames of {SIZE[1]}x{SIZE[0]}, "
           f"{args.repeats} repeats; seconds per frame (median; export: per sequence)")
     head = f"{'case':<16}" + "".join(f"{s:>10}" for s in STAGES) + f"{'frames/s':>10}   setup s (first task, model build)"
     print(head)
