@@ -18,7 +18,7 @@ Numbers are medians over ``--repeats`` timed epochs after one warm-up epoch
 page cache for both sources. The "ceiling" row sends preallocated tensors of
 the same sizes through the same DataLoader: what worker-to-main transfer alone allows.
 
-    python benchmarks/shards.py [--samples 128] [--repeats 5] [--out DIR]
+    python benchmarks/shards.py [--samples 128] [--repeats 5] [--out DIR] [--set shards.target_compression=none ...]
 """
 
 from __future__ import annotations
@@ -289,6 +289,8 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=5, help="timed epochs / read passes (median)")
     p.add_argument("--out", type=Path, default=None, help="work folder (default: a temporary one, removed)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override for the shards built (e.g. shards.target_compression=none); repeatable")
     args = p.parse_args(argv)
     work = args.out or Path(tempfile.mkdtemp(prefix="shards-bench-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -302,7 +304,7 @@ def main(argv=None) -> int:
 
 def _run(args, work: Path) -> int:
     frames = args.samples + 2
-    cfg = load_config(None, ["shards.samples_per_shard=64"])
+    cfg = load_config(None, ["shards.samples_per_shard=64", *args.overrides])
     root, masks, shards = work / "dataset", work / "masks", work / "shards"
     print(f"writing {frames} frames of {SOURCE_HW[1]}x{SOURCE_HW[0]} (left, right, GT depth) to {root} ...",
           file=sys.stderr)
