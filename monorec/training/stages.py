@@ -120,13 +120,24 @@ def predict_mask_bootstrap(model: MonoRecModel, sample: dict) -> Prediction:
     return {"mask": work["cv_mask"], "aux_mask": work["mvobj_mask"]}
 
 
-def predict_mask_refinement(model: MonoRecModel, sample: dict) -> Prediction:
+def _refinement_inputs(model: MonoRecModel, sample: dict):
+    """What both refinement stages start from.
+
+    Returns:
+        (work, augment, static, features): the augmented work dict (see
+        :func:`_work`), the augmenter or None, D_t^S (list of (B, 1, H_s, W_s)
+        inverse depths, unaugmented) and the keyframe's ResNet features.
+    """
     cv, cv_stereo = _volumes(model, sample, stereo=True)
     static = _static_prior(model, sample, cv_stereo)
     work, augment = _work(sample, cv), _augmenter(model)
     if augment is not None:
         augment.apply(work)
-    features = model.image_features(work["keyframe"])
+    return work, augment, static, model.image_features(work["keyframe"])
+
+
+def predict_mask_refinement(model: MonoRecModel, sample: dict) -> Prediction:
+    work, augment, static, features = _refinement_inputs(model, sample)
     work["cv_mask"] = model.predict_mask(work["keyframe"], work["single_frame_cvs"], features)
     with torch.no_grad():  # D_t on the unmasked C: a fixed reference for the mask, not trained
         work["predicted_inverse_depths"] = model.predict_inverse_depths(work["keyframe"], work["cost_volume"],
@@ -138,12 +149,7 @@ def predict_mask_refinement(model: MonoRecModel, sample: dict) -> Prediction:
 
 def predict_depth_refinement(model: MonoRecModel, sample: dict) -> Prediction:
     # Mode.FULL's forward pass: M from the C_t', the DepthModule on C (1 - M).
-    cv, cv_stereo = _volumes(model, sample, stereo=True)
-    static = _static_prior(model, sample, cv_stereo)
-    work, augment = _work(sample, cv), _augmenter(model)
-    if augment is not None:
-        augment.apply(work)
-    features = model.image_features(work["keyframe"])
+    work, augment, static, features = _refinement_inputs(model, sample)
     work["cv_mask"] = model.predict_mask(work["keyframe"], work["single_frame_cvs"], features).detach()
     work["predicted_inverse_depths"] = model.predict_inverse_depths(work["keyframe"], work["cost_volume"],
                                                                     cv_mask=work["cv_mask"], image_features=features)
