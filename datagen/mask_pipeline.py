@@ -29,6 +29,9 @@ those its depth inputs already name. The stages that use torch or OpenCV run
 with ``workflow.threads`` CPU threads (:mod:`datagen.threads`), in-process
 and on dask workers alike, so both give the same bytes.
 
+How each stage's result is saved to and loaded from the cache is
+:mod:`datagen.stage_results_io`.
+
 Everything referenced by the specs is a module-level function (or a
 ``functools.partial`` of one), so the specs travel to dask workers by reference.
 """
@@ -36,9 +39,6 @@ Everything referenced by the specs is a module-level function (or a
 from __future__ import annotations
 
 import functools
-import io
-import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
@@ -47,11 +47,23 @@ import numpy as np
 from monorec.config import PipelineConfig, config_hash
 
 from datagen import masks_io
-from datagen.masks_io import FrameProblem
 from datagen.previews import preview_grid
+from datagen.run_summary import FrameProblem
+from datagen.stage_results_io import (
+    load_decision,
+    load_depth,
+    load_instances,
+    load_json,
+    load_moving,
+    save_decision,
+    save_depth,
+    save_instances,
+    save_json,
+    save_moving,
+)
 from datagen.stage_spec import SEQUENCE_SCOPE, StageInput, StageSpec
 from datagen.stages.matching import match_instances
-from datagen.stages.types import DepthMaps, Instances, MatchResult, MovingEvidence
+from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence
 from datagen.stages.views import KeyframeViews
 from datagen.threads import run_threads
 
@@ -254,20 +266,6 @@ def compute_moving(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> M
     )
 
 
-@dataclass(frozen=True)
-class FrameDecision:
-    """The match stage's result for one keyframe.
-
-    Attributes:
-        result: the aux mask and one record per instance.
-        previous, next: the neighbour frames whose instances were matched (None at a sequence end).
-    """
-
-    result: MatchResult
-    previous: Optional[int]
-    next: Optional[int]
-
-
 def compute_match(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> FrameDecision:
     """Match the keyframe's instances with t-1 and t+1 and decide each one."""
     cfg = ctx.config
@@ -341,76 +339,6 @@ def preview(ctx: Any, sequence: str, frame_id: int, decision: FrameDecision, inp
         inv_depth_range=tuple(cfg.cost_volume.inv_depth_min_max),
         title=f"{sequence} / {frame_id:06d}",
     )
-
-
-# ---------------------------------------------------------- save and load
-
-
-def _save_arrays(path: Path, **arrays: np.ndarray) -> None:
-    # An explicit file object: np.savez would append ".npz" to a name without it.
-    with open(path, "wb") as f:
-        np.savez(f, **arrays)
-
-
-def _load_arrays(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
-
-
-def save_instances(result: Instances, path: Path) -> None:
-    buf = io.BytesIO()
-    # Masks are mostly zeros: compressed they are a few kB instead of N*H*W bytes.
-    np.savez_compressed(
-        buf,
-        masks=result.masks,
-        classes=np.array(result.classes, dtype=str),
-        scores=result.scores,
-        ids=result.ids,
-        hw=np.array(result.masks.shape[1:], np.int64),
-    )
-    Path(path).write_bytes(buf.getvalue())
-
-
-def load_instances(path: Path) -> Instances:
-    a = _load_arrays(path)
-    masks = a["masks"].reshape(len(a["ids"]), *a["hw"])
-    return Instances(masks.astype(bool), tuple(str(c) for c in a["classes"]), a["scores"], a["ids"])
-
-
-def save_depth(result: DepthMaps, path: Path) -> None:
-    _save_arrays(path, **{k: getattr(result, k) for k in DepthMaps.__dataclass_fields__})
-
-
-def load_depth(path: Path) -> DepthMaps:
-    return DepthMaps(**_load_arrays(path))
-
-
-def save_moving(result: MovingEvidence, path: Path) -> None:
-    _save_arrays(path, **{k: getattr(result, k) for k in MovingEvidence.__dataclass_fields__})
-
-
-def load_moving(path: Path) -> MovingEvidence:
-    return MovingEvidence(**_load_arrays(path))
-
-
-def save_decision(result: FrameDecision, path: Path) -> None:
-    doc = masks_io.aux_document("", 0, result.result, result.previous, result.next)
-    _save_arrays(path, mask=result.result.mask, aux=np.array(json.dumps(doc)))
-
-
-def load_decision(path: Path) -> FrameDecision:
-    a = _load_arrays(path)
-    doc = json.loads(str(a["aux"]))
-    result = MatchResult(a["mask"], masks_io.records_from_aux(doc))
-    return FrameDecision(result, doc["neighbours"]["prev"], doc["neighbours"]["next"])
-
-
-def save_json(result: dict, path: Path) -> None:
-    Path(path).write_text(json.dumps(result, sort_keys=True))
-
-
-def load_json(path: Path) -> dict:
-    return json.loads(Path(path).read_text())
 
 
 # ------------------------------------------------------------------- specs

@@ -17,6 +17,10 @@ Every file is written atomically (a temporary file in the same folder, then
 byte-deterministic: ``np.save`` of a bool array, JSON with sorted keys (the
 index mask sorted by frame id), floats rounded to :data:`FLOAT_DIGITS`
 decimals, PNGs from OpenCV's encoder with fixed settings.
+
+What ``summary.json`` holds, and its writer and reader, are
+:mod:`datagen.run_summary`; this module only says where it lives
+(:func:`summary_path`).
 """
 
 from __future__ import annotations
@@ -26,7 +30,6 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional, Union
 
@@ -37,7 +40,6 @@ from datagen.stages.types import InstanceRecord, MatchResult
 
 LAYOUT_VERSION = 1
 AUX_SCHEMA_VERSION = 1
-SUMMARY_SCHEMA_VERSION = 1
 SEQUENCES_DIR = "sequences"
 MASK_DIR = "mvobj_mask"  # the official loader's folder name
 INDEX_MASK_NAME = "index_mask"  # use_index_mask=("index_mask",) reads index_mask.json
@@ -148,7 +150,13 @@ def _canonical(obj: Any) -> Any:
     raise TypeError(f"cannot write {type(obj).__name__} to JSON")
 
 
-def _read_json(path: Path, what: str) -> Any:
+def read_json(path: Path, what: str) -> Any:
+    """The JSON document at ``path``; errors name the file and ``what`` it should be.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: the file is not valid JSON.
+    """
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
@@ -234,7 +242,7 @@ def write_index_mask(out: PathLike, sequence: str, has_moving_object: Mapping[in
 def read_index_mask(out: PathLike, sequence: str) -> dict[int, bool]:
     """Frame id -> has a moving object, from ``index_mask.json``."""
     path = index_mask_path(out, sequence)
-    data = _read_json(path, "index mask")
+    data = read_json(path, "index mask")
     if not isinstance(data, dict) or not all(k.isdigit() and isinstance(v, bool) for k, v in data.items()):
         raise ValueError(f'{path}: expected {{"<frame id>": true/false, ...}}')
     return {int(k): v for k, v in sorted(data.items(), key=lambda kv: int(kv[0]))}
@@ -321,7 +329,7 @@ def write_aux(
 def read_aux(out: PathLike, sequence: str, frame_id: int) -> dict:
     """The aux document of a frame; raises on an unknown schema version."""
     path = aux_json_path(out, sequence, frame_id)
-    doc = _read_json(path, "aux record")
+    doc = read_json(path, "aux record")
     if not isinstance(doc, dict) or doc.get("schema_version") != AUX_SCHEMA_VERSION:
         raise ValueError(f"{path}: not an aux record of schema version {AUX_SCHEMA_VERSION}")
     return doc
@@ -373,96 +381,3 @@ def read_preview(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
     if bgr is None:
         raise FileNotFoundError(f"{path}: preview not found or unreadable")
     return bgr[..., ::-1].copy()
-
-
-# ----------------------------------------------------------------- summary
-
-
-@dataclass(frozen=True)
-class FrameProblem:
-    """A frame that failed (a stage raised) or was skipped (e.g. no neighbour).
-
-    Attributes:
-        sequence, frame_id: the frame.
-        stage: the stage that raised, or ``"neighbours"`` etc. for a skip.
-        error: the message.
-    """
-
-    sequence: str
-    frame_id: int
-    stage: str
-    error: str
-
-
-@dataclass
-class RunSummary:
-    """Counters of one run, written as ``OUT/summary.json``.
-
-    Attributes:
-        frames: frames whose mask was written.
-        instances: instances seen in those frames.
-        accepted, static, undecided: instances by decision.
-        failures: frames where a stage raised.
-        skipped: frames not processed, with the reason.
-        stage_seconds: stage name -> total seconds spent in it.
-        info: free-form run information (config hash, backends, device, ...).
-    """
-
-    frames: int = 0
-    instances: int = 0
-    accepted: int = 0
-    static: int = 0
-    undecided: int = 0
-    failures: list[FrameProblem] = field(default_factory=list)
-    skipped: list[FrameProblem] = field(default_factory=list)
-    stage_seconds: dict[str, float] = field(default_factory=dict)
-    info: dict[str, Any] = field(default_factory=dict)
-
-    def add_frame(self, result: MatchResult) -> None:
-        """Count a frame's match result."""
-        self.frames += 1
-        for r in result.records:
-            self.instances += 1
-            self.accepted += r.decision == "moving"
-            self.static += r.decision == "static"
-            self.undecided += r.decision == "undecided"
-
-    def add_seconds(self, stage: str, seconds: float) -> None:
-        """Add time spent in a stage."""
-        self.stage_seconds[stage] = self.stage_seconds.get(stage, 0.0) + float(seconds)
-
-    def as_dict(self) -> dict:
-        """Plain data for JSON, with seconds per frame per stage."""
-        per_frame = {k: v / self.frames for k, v in self.stage_seconds.items()} if self.frames else {}
-
-        def problems(items):
-            return [{"sequence": p.sequence, "frame_id": p.frame_id, "stage": p.stage, "error": p.error} for p in items]
-
-        return {
-            "schema_version": SUMMARY_SCHEMA_VERSION,
-            "layout_version": LAYOUT_VERSION,
-            "frames": self.frames,
-            "instances": self.instances,
-            "accepted": self.accepted,
-            "static": self.static,
-            "undecided": self.undecided,
-            "failures": problems(self.failures),
-            "skipped": problems(self.skipped),
-            "stage_seconds": dict(self.stage_seconds),
-            "stage_seconds_per_frame": per_frame,
-            "info": dict(self.info),
-        }
-
-
-def write_summary(out: PathLike, summary: RunSummary) -> Path:
-    """Write ``OUT/summary.json``."""
-    return atomic_write_bytes(summary_path(out), canonical_json(summary.as_dict()).encode())
-
-
-def read_summary(out: PathLike) -> dict:
-    """``OUT/summary.json`` as plain data."""
-    path = summary_path(out)
-    doc = _read_json(path, "run summary")
-    if not isinstance(doc, dict) or doc.get("schema_version") != SUMMARY_SCHEMA_VERSION:
-        raise ValueError(f"{path}: not a run summary of schema version {SUMMARY_SCHEMA_VERSION}")
-    return doc

@@ -25,6 +25,7 @@ from datagen.cli.common import CommandError, add_config_options, add_dataset_opt
 from datagen.mask_checks import check_all
 from datagen.mask_pipeline import STAGES, backends, mask_specs, plan_frames
 from datagen.readers import open_sequences
+from datagen.run_summary import FrameProblem, RunSummary, write_summary
 from datagen.stages.types import MatchResult
 from workflows import RunContext, RunPlan, run_stages
 from workflows.cli_options import add_cluster_options, cluster_from_args, run_options_from_args
@@ -96,14 +97,14 @@ def run(args: argparse.Namespace) -> int:
     started = time.time()
     report = run_stages(mask_specs(cfg), plan, context, cluster, options)
     summary = run_summary(report, plan, skipped, cfg, device, Path(args.out), time.time() - started)
-    masks_io.write_summary(args.out, summary)
+    write_summary(args.out, summary)
     print(format_summary(summary, Path(args.out)))
     return report.exit_code
 
 
-def run_summary(report, plan: RunPlan, skipped, cfg, device: str, out: Path, seconds: float) -> masks_io.RunSummary:
+def run_summary(report, plan: RunPlan, skipped, cfg, device: str, out: Path, seconds: float) -> RunSummary:
     """The run summary: frames written, instances by decision, failures, skips, seconds per stage."""
-    summary = masks_io.RunSummary(skipped=list(skipped))
+    summary = RunSummary(skipped=list(skipped))
     for seq in plan.sequences:
         for frame_id in seq.frames:
             path = masks_io.aux_json_path(out, seq.name, frame_id)
@@ -115,9 +116,9 @@ def run_summary(report, plan: RunPlan, skipped, cfg, device: str, out: Path, sec
         frame = -1 if o.id.frame is None else o.id.frame
         if o.status == FAILED:
             error = f"{o.error.type}: {o.error.message}" if o.error else ""
-            summary.failures.append(masks_io.FrameProblem(o.id.sequence, frame, o.id.stage, error))
+            summary.failures.append(FrameProblem(o.id.sequence, frame, o.id.stage, error))
         elif o.status == SKIPPED:
-            summary.skipped.append(masks_io.FrameProblem(o.id.sequence, frame, o.id.stage, o.reason or ""))
+            summary.skipped.append(FrameProblem(o.id.sequence, frame, o.id.stage, o.reason or ""))
     for name in STAGES:
         stats = report.stages.get(name)
         summary.add_seconds(name, stats.task_s if stats else 0.0)
@@ -132,7 +133,7 @@ def run_summary(report, plan: RunPlan, skipped, cfg, device: str, out: Path, sec
     return summary
 
 
-def format_summary(summary: masks_io.RunSummary, out: Path) -> str:
+def format_summary(summary: RunSummary, out: Path) -> str:
     """The lines build-masks prints after the run."""
     d = summary.as_dict()
     per_frame = d["stage_seconds_per_frame"]

@@ -139,3 +139,17 @@ class MatchResult:
     @property
     def has_moving_object(self) -> bool:
         return bool(self.mask.any())
+
+
+@dataclass(frozen=True)
+class FrameDecision:
+    """The match stage's result for one keyframe.
+
+    Attributes:
+        result: the aux mask and one record per instance.
+        previous, next: the neighbour frames whose instances were matched (None at a sequence end).
+    """
+
+    result: MatchResult
+    previous: Optional[int]
+    next: Optional[int]

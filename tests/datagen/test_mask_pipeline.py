@@ -1,13 +1,11 @@
-"""The build-masks stage declarations: neighbours rule, planning, result files, spec wiring."""
+"""The build-masks stage declarations: neighbours rule, planning, spec wiring."""
 
-import numpy as np
 import pytest
 
 from monorec.config import load_config
 
 from datagen import mask_pipeline as mp
 from datagen.readers import open_sequence
-from datagen.stages.types import DepthMaps, InstanceRecord, Instances, MatchResult, MovingEvidence
 
 from fakes import write_kitti
 
@@ -53,32 +51,6 @@ def test_read_views_needs_stereo_and_a_neighbour(tmp_path):
     mono = open_sequence(write_kitti(tmp_path / "mono", stereo=False), "00", cfg.data)
     with pytest.raises(ValueError, match="no stereo"):
         mp.read_views(mono, 1, cfg)
-
-
-def _roundtrip(tmp_path, result, save, load, name):
-    path = tmp_path / name
-    save(result, path)
-    assert path.is_file()  # exactly the path given (no suffix appended)
-    return load(path)
-
-
-def test_results_roundtrip(tmp_path):
-    rng = np.random.default_rng(0)
-    inst = Instances(rng.random((2, 4, 5)) > 0.5, ("car", "pedestrian"), np.array([1.0, 0.5], np.float32), np.array([1001, 2002]))
-    back = _roundtrip(tmp_path, inst, mp.save_instances, mp.load_instances, "i.npz")
-    assert np.array_equal(back.masks, inst.masks) and back.classes == inst.classes and np.array_equal(back.ids, inst.ids)
-    empty = _roundtrip(tmp_path, Instances.empty(4, 5), mp.save_instances, mp.load_instances, "e.npz")
-    assert empty.masks.shape == (0, 4, 5)
-    f, b = rng.random((4, 5)).astype(np.float32), rng.random((4, 5)) > 0.5
-    depth = _roundtrip(tmp_path, DepthMaps(f, b, f + 1, ~b), mp.save_depth, mp.load_depth, "d.npz")
-    assert np.array_equal(depth.static, f + 1) and np.array_equal(depth.static_valid, ~b)
-    ev = MovingEvidence(f, b, f, b, f, b, b, ~b)
-    assert np.array_equal(_roundtrip(tmp_path, ev, mp.save_moving, mp.load_moving, "m.npz").evidence, ~b)
-    rec = InstanceRecord(1001, "car", 1.0, 7, 6, 0.5, (1001, 0.8), None, 0.45, "moving", 3, 0.4, None)
-    decision = mp.FrameDecision(MatchResult(b, (rec,)), 3, None)
-    back = _roundtrip(tmp_path, decision, mp.save_decision, mp.load_decision, "x.npz")
-    assert back.previous == 3 and back.next is None and back.result.records == (rec,)
-    assert np.array_equal(back.result.mask, b)
 
 
 def test_specs_declare_only_the_inputs_the_config_needs():

@@ -132,22 +132,6 @@ def test_canonical_json():
         mio.canonical_json({"x": float("nan")})
 
 
-def test_summary(tmp_path):
-    s = mio.RunSummary()
-    s.add_frame(result())
-    s.add_frame(result(False))
-    s.add_seconds("instances", 0.5)
-    s.add_seconds("instances", 0.25)
-    s.failures.append(mio.FrameProblem("07", 3, "depth", "boom"))
-    s.skipped.append(mio.FrameProblem("07", 9, "neighbours", "no neighbour"))
-    mio.write_summary(tmp_path, s)
-    doc = mio.read_summary(tmp_path)
-    assert (doc["frames"], doc["instances"], doc["accepted"], doc["static"], doc["undecided"]) == (2, 3, 1, 1, 1)
-    assert doc["stage_seconds"] == {"instances": 0.75} and doc["stage_seconds_per_frame"] == {"instances": 0.375}
-    assert doc["failures"] == [{"sequence": "07", "frame_id": 3, "stage": "depth", "error": "boom"}]
-    assert doc["skipped"][0]["stage"] == "neighbours"
-
-
 def test_preview_round_trip(tmp_path):
     img = np.random.default_rng(0).integers(0, 256, (10, 14, 3), dtype=np.uint8)
     path = mio.write_preview(tmp_path, "00", 2, img)

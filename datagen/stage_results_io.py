@@ -1,0 +1,118 @@
+"""Cache files of the ``build-masks`` stages: how each stage result is saved and loaded.
+
+The stage specs of :mod:`datagen.mask_pipeline` name these functions as their
+``save`` and ``load``; the workflows engine calls them on the run's cache
+files (``<work>/<sequence>/<stage>/<frame>-<key>.npz``, :func:`workflows.cache.result_path`). Every array file is an ``.npz``
+read back with ``allow_pickle=False``:
+
+| stage | saver | file | npz keys |
+|---|---|---|---|
+| instances | :func:`save_instances` | compressed npz | ``masks`` (N, H, W) bool, ``classes`` (N,) str, ``scores`` (N,) float32, ``ids`` (N,) int64, ``hw`` (2,) int64 (H, W) |
+| depth | :func:`save_depth` | npz | one per :class:`~datagen.stages.types.DepthMaps` field: ``temporal``, ``temporal_valid``, ``static``, ``static_valid`` |
+| moving | :func:`save_moving` | npz | one per :class:`~datagen.stages.types.MovingEvidence` field: ``stereo_error``, ``stereo_valid``, ``temporal_error``, ``temporal_valid``, ``depth_ratio``, ``ratio_valid``, ``moving``, ``evidence`` |
+| match | :func:`save_decision` | npz | ``mask`` (H, W) bool; ``aux`` 0-d str, the JSON of :func:`datagen.masks_io.aux_document` (instance records and ``neighbours``) |
+| export | :func:`save_json` | JSON | the export's counters, sorted keys |
+
+The match result reuses the aux document (read back with
+:func:`datagen.masks_io.records_from_aux`), so instance records have one
+serialisation. Its sequence and frame id are left blank ("" and 0): nothing
+reads them back, and the export writes the real ones to ``aux/<frame>.json``.
+
+**Atomicity is not handled here.** The engine (``workflows.execute``) hands
+each saver a temporary path from :func:`workflows.cache.atomic_path`, which
+fsyncs the file and renames it over the cache name, so a cache name never
+holds a partial file. What the savers must do is write exactly the path they
+are given (no suffix appended: see :func:`_save_arrays`), and write the same
+bytes for the same result. The pipeline's final outputs are another matter:
+:mod:`datagen.masks_io` writes those atomically itself.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from datagen import masks_io
+from datagen.stages.types import DepthMaps, FrameDecision, Instances, MatchResult, MovingEvidence
+
+
+def _save_arrays(path: Path, **arrays: np.ndarray) -> None:
+    """Write ``arrays`` as an uncompressed ``.npz`` at exactly ``path``."""
+    # An explicit file object: np.savez would append ".npz" to a name without it.
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+
+
+def _load_arrays(path: Path) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz``, read into memory (the file is closed on return)."""
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def save_instances(result: Instances, path: Path) -> None:
+    """Write the instances as a compressed ``.npz`` (keys in the module docstring)."""
+    buf = io.BytesIO()
+    # Masks are mostly zeros: compressed they are a few kB instead of N*H*W bytes.
+    np.savez_compressed(
+        buf,
+        masks=result.masks,
+        classes=np.array(result.classes, dtype=str),
+        scores=result.scores,
+        ids=result.ids,
+        hw=np.array(result.masks.shape[1:], np.int64),
+    )
+    Path(path).write_bytes(buf.getvalue())
+
+
+def load_instances(path: Path) -> Instances:
+    """The instances :func:`save_instances` wrote."""
+    a = _load_arrays(path)
+    masks = a["masks"].reshape(len(a["ids"]), *a["hw"])
+    return Instances(masks.astype(bool), tuple(str(c) for c in a["classes"]), a["scores"], a["ids"])
+
+
+def save_depth(result: DepthMaps, path: Path) -> None:
+    """Write D_t, D_t^S and their valid maps, one npz key per field."""
+    _save_arrays(path, **{k: getattr(result, k) for k in DepthMaps.__dataclass_fields__})
+
+
+def load_depth(path: Path) -> DepthMaps:
+    """The depth maps :func:`save_depth` wrote."""
+    return DepthMaps(**_load_arrays(path))
+
+
+def save_moving(result: MovingEvidence, path: Path) -> None:
+    """Write the three criteria and the moving/evidence maps, one npz key per field."""
+    _save_arrays(path, **{k: getattr(result, k) for k in MovingEvidence.__dataclass_fields__})
+
+
+def load_moving(path: Path) -> MovingEvidence:
+    """The evidence :func:`save_moving` wrote."""
+    return MovingEvidence(**_load_arrays(path))
+
+
+def save_decision(result: FrameDecision, path: Path) -> None:
+    """Write the aux mask and the aux document (records, neighbours) of one keyframe."""
+    doc = masks_io.aux_document("", 0, result.result, result.previous, result.next)
+    _save_arrays(path, mask=result.result.mask, aux=np.array(json.dumps(doc)))
+
+
+def load_decision(path: Path) -> FrameDecision:
+    """The decision :func:`save_decision` wrote."""
+    a = _load_arrays(path)
+    doc = json.loads(str(a["aux"]))
+    result = MatchResult(a["mask"], masks_io.records_from_aux(doc))
+    return FrameDecision(result, doc["neighbours"]["prev"], doc["neighbours"]["next"])
+
+
+def save_json(result: dict, path: Path) -> None:
+    """Write the export's counters as JSON with sorted keys."""
+    Path(path).write_text(json.dumps(result, sort_keys=True))
+
+
+def load_json(path: Path) -> dict:
+    """The counters :func:`save_json` wrote."""
+    return json.loads(Path(path).read_text())
