@@ -38,6 +38,9 @@ from typing import Optional, Sequence
 
 import cv2
 import numpy as np
+import torch
+
+from monorec.geometry import project, relative_pose
 
 from datagen.stages.types import DepthMaps, Instances
 from datagen.stages.views import KeyframeViews
@@ -57,7 +60,7 @@ def label_map(instances: Instances) -> np.ndarray:
 def project_pixels(
     xs: np.ndarray, ys: np.ndarray, inverse_depth: np.ndarray, intrinsics: np.ndarray, transform: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Pinhole projection of keyframe pixels into another camera.
+    """Pinhole projection of keyframe pixels into another camera (:func:`monorec.geometry.project`, float64).
 
     Args:
         xs, ys: (N,) pixel coordinates in the keyframe.
@@ -68,13 +71,18 @@ def project_pixels(
     Returns:
         (N,) u, v in the other camera's pixels (NaN behind the camera).
     """
-    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
-    z = 1.0 / inverse_depth
-    points = np.stack([(xs - cx) / fx * z, (ys - cy) / fy * z, z])
-    p = transform[:3, :3].astype(np.float64) @ points + transform[:3, 3:4].astype(np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zp = np.where(p[2] > 0, p[2], np.nan)
-        return fx * p[0] / zp + cx, fy * p[1] / zp + cy
+    k = _float64(intrinsics)[None]
+    pixel = torch.from_numpy(np.stack([xs, ys, np.ones_like(xs)]).astype(np.float64))
+    rays = torch.linalg.solve(k[0, :3, :3], pixel)  # K^-1 [x, y, 1]
+    points = rays * torch.from_numpy(1.0 / np.asarray(inverse_depth, np.float64))
+    uv, z = project(points[None], k, _float64(transform)[None])
+    uv = uv[0].numpy().copy()
+    uv[:, z[0, 0].numpy() <= 0] = np.nan
+    return uv[0], uv[1]
+
+
+def _float64(matrix: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(np.asarray(matrix, np.float64))
 
 
 def lookup(labels: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -146,7 +154,7 @@ def silhouette_leave(
     for f, (pose, others) in enumerate(zip(views.frame_poses, neighbour_instances)):
         if others is None:
             continue
-        to_frame = np.linalg.inv(pose.astype(np.float64)) @ views.pose.astype(np.float64)
+        to_frame = relative_pose(_float64(pose), _float64(views.pose)).numpy()
         labels = label_map(others)
         seen = [lookup(labels, *project_pixels(xs, ys, d, views.intrinsics, to_frame)) for d in depths]
         centre = seen[0]
