@@ -1,14 +1,15 @@
 """Depth stage, ``classical`` backend (no weights): D_t from the cost volume, D_t^S from stereo.
 
 * **D_t** (temporal): the SSIM plane-sweep cost volume of the keyframe against
-  its temporal frames (:func:`monorec.cost_volume.compute_cost_volume`, the
-  network's own volume). Its best depth step per pixel, refined below the
-  step by a parabola through the best step and its two neighbours (the steps
-  are uniform in inverse depth, so the parabola lives in inverse depth). Two
-  ways to combine the frames (``depth.classical.temporal_cost``):
-  ``weighted`` is the paper's multi-frame volume C (eq. 4); ``min`` takes, per
-  depth step, the smallest error over the frames (robust to a pixel being
-  occluded in one of them, as a passing car does to a parked one).
+  its temporal frames, the network's volume (paper eq. 2-4) computed with
+  OpenCV on the CPU (:mod:`datagen.stages.plane_sweep`). Its best depth step
+  per pixel, refined below the step by a parabola through the best step and
+  its two neighbours (the steps are uniform in inverse depth, so the parabola
+  lives in inverse depth; :mod:`datagen.stages.sweep_depth`). Two ways to
+  combine the frames (``depth.classical.temporal_cost``): ``weighted`` is the
+  paper's multi-frame volume C (eq. 4); ``min`` takes, per depth step, the
+  smallest error over the frames (robust to a pixel being occluded in one of
+  them, as a passing car does to a parked one).
 * **D_t^S** (static): OpenCV's semi-global matcher on the rectified pair
   (``depth.classical.stereo: sgbm``) or the best step of the stereo cost
   volume (``cost_volume``).
@@ -20,6 +21,10 @@ flat (the best step beats the volume's mean by no more than
 SGBM is invalid where the matcher or its left-right check gives no disparity
 and where the match would fall outside the right image.
 
+The backend runs on the CPU whatever the run's device (OpenCV); with
+``workflow.threads`` above 1 the frames' sweeps and SGBM run side by side in
+threads (the results do not depend on the thread count).
+
 NOTE: both depths are clamped to the cost volume's depth range (3.03 m to
 400 m by default). D_t cannot leave it, and a static surface nearer than the
 range would otherwise show a depth ratio D_t^S / D_t < 1 that is only the
@@ -28,19 +33,21 @@ range's edge.
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Union
+from concurrent.futures import Executor, ThreadPoolExecutor
+from typing import Sequence, Union
 
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from datagen.config import ClassicalDepthConfig, SGBMConfig
+from datagen.stages.plane_sweep import SweepScores, plane_homographies, ssim_sweep
+from datagen.stages.sweep_depth import aggregated_volume, best_step
 from datagen.stages.types import DepthMaps
-from datagen.stages.views import KeyframeViews, matrix, network_image, unit_image
+from datagen.stages.views import UINT8_MAX, KeyframeViews
 from monorec.config import CostVolumeConfig
-from monorec.cost_volume import compute_cost_volume, cost_volume_depths
 
 SGBM_DISPARITY_SCALE = 16.0  # OpenCV returns fixed-point disparities * 16
 DISPARITY_MULTIPLE = 16  # numDisparities must be a multiple of this
@@ -56,207 +63,85 @@ Device = Union[str, torch.device]
 # ------------------------------------------------------------ cost volumes
 
 
-def best_step_depth(
-    cost: torch.Tensor,
-    valid: torch.Tensor,
-    inv_depth_min_max: tuple[float, float],
-    *,
-    subpixel: bool,
-    min_margin: float,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Depth of the best step of a cost volume, with sub-step refinement.
-
-    Args:
-        cost: (B, D, H, W) matching score, higher is better (the cost volume
-            C = 1 - 2 pe), step 0 the farthest depth.
-        valid: (B, H, W) bool, pixels where at least one frame contributes.
-        inv_depth_min_max: (nearest, farthest) inverse depth of the steps (1/m),
-            uniform in between.
-        subpixel: fit a parabola through the best step and its neighbours and
-            take its vertex (at most half a step away); the end steps are not
-            refined.
-        min_margin: the best score must exceed the mean score over the steps
-            by more than this; a flat volume (textureless surface) is invalid.
-
-    Returns:
-        depth: (B, H, W) float32 metres (meaningless where invalid).
-        valid: (B, H, W) bool.
-    """
-    steps = cost.shape[1]
-    best = cost.argmax(dim=1, keepdim=True)
-    c0 = cost.gather(1, best)
-    offset = torch.zeros_like(c0)
-    if subpixel and steps >= 3:
-        prev = cost.gather(1, (best - 1).clamp_min(0))
-        nxt = cost.gather(1, (best + 1).clamp_max(steps - 1))
-        curvature = prev - 2 * c0 + nxt
-        interior = (best > 0) & (best < steps - 1) & (curvature < 0)
-        # Vertex of the parabola through (-1, prev), (0, c0), (1, nxt).
-        vertex = 0.5 * (prev - nxt) / torch.where(interior, curvature, torch.ones_like(curvature))
-        offset = torch.where(interior, vertex.clamp(-0.5, 0.5), offset)
-    near, far = inv_depth_min_max
-    inv = far + (best.float() + offset) * (near - far) / (steps - 1)
-    margin = c0 - cost.mean(dim=1, keepdim=True)
-    ok = valid & (margin[:, 0] > min_margin)
-    return (1.0 / inv[:, 0]).float(), ok
+def sweep_depths(cost_volume: CostVolumeConfig) -> np.ndarray:
+    """(D,) float64 depth steps in metres, uniform in inverse depth, farthest first (the network's)."""
+    near, far = cost_volume.inv_depth_min_max
+    return 1 / np.linspace(far, near, cost_volume.depth_steps, dtype=np.float32).astype(np.float64)
 
 
-def aggregate_cost(cost: torch.Tensor, valid: torch.Tensor, window: int) -> torch.Tensor:
-    """Box-filter a score volume over ``window`` x ``window`` valid pixels (classical cost aggregation).
-
-    A 3x3 SSIM score is noisy per pixel; averaging it over a window before
-    the argmax is what block matching does, at the price of blurring depth
-    edges by about half the window.
-
-    Args:
-        cost: (B, D, H, W) scores.
-        valid: (B, H, W) bool; invalid pixels do not enter the averages.
-        window: odd window size in pixels (1 = no aggregation).
-
-    Returns:
-        (B, D, H, W) averaged scores (the input where no valid pixel is near).
-    """
-    if window <= 1:
-        return cost
-    weight = valid[:, None].to(cost.dtype)
-    pad = window // 2
-    num = F.avg_pool2d(cost * weight, window, stride=1, padding=pad, count_include_pad=True)
-    den = F.avg_pool2d(weight, window, stride=1, padding=pad, count_include_pad=True)
-    return torch.where(den > 0, num / den.clamp_min(torch.finfo(cost.dtype).tiny), cost)
-
-
-def _box(x: torch.Tensor, window: int) -> torch.Tensor:
-    """Mean over a ``window`` x ``window`` box, (B, C, H, W), borders averaged over what exists."""
-    return F.avg_pool2d(x, window, stride=1, padding=window // 2, count_include_pad=False)
-
-
-def guided_aggregate(cost: torch.Tensor, guide: torch.Tensor, window: int, eps: float) -> torch.Tensor:
-    """Edge-aware aggregation: a guided filter of every score slice (fast cost-volume filtering).
-
-    Each depth slice is replaced by a locally linear function of the guide
-    image (He et al., guided filter; Hosni et al. used it on cost volumes), so
-    scores are averaged within surfaces of similar colour and not across an
-    object's silhouette, unlike a box filter.
-
-    Args:
-        cost: (B, D, H, W) scores.
-        guide: (B, 1, H, W) grey keyframe in [0, 1].
-        window: odd window size in pixels.
-        eps: regularisation (squared grey levels in [0, 1] units): larger
-            behaves more like a box filter.
-
-    Returns:
-        (B, D, H, W) filtered scores.
-    """
-    mean_i = _box(guide, window)
-    var_i = _box(guide * guide, window) - mean_i * mean_i
-    mean_p = _box(cost, window)
-    cov_ip = _box(cost * guide, window) - mean_i * mean_p
-    a = cov_ip / (var_i + eps)
-    b = mean_p - a * mean_i
-    return _box(a, window) * guide + _box(b, window)
-
-
-def temporal_cost(
-    keyframe: torch.Tensor,
-    pose: torch.Tensor,
-    intrinsics: torch.Tensor,
-    frames: list[torch.Tensor],
-    poses: list[torch.Tensor],
+def sweep_frames(
+    views: KeyframeViews,
+    frames: Sequence[np.ndarray],
+    poses: Sequence[np.ndarray],
     cost_volume: CostVolumeConfig,
-    combine: str,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Score volume and pixel validity of a keyframe against ``frames``.
+    executor: Executor | None = None,
+) -> SweepScores:
+    """Plane-sweep scores of the keyframe against ``frames`` (poses camera-to-world), the cost volume's steps.
 
-    Args:
-        keyframe: (1, 3, H, W) in [-0.5, 0.5]; frames likewise (F of them).
-        pose, poses: (1, 4, 4) camera-to-world; intrinsics (1, 4, 4) shared.
-        cost_volume: the ``cost_volume`` section (steps, range, alpha).
-        combine: ``weighted`` (paper's C) or ``min`` (best frame per step).
-
-    Returns:
-        cost: (1, D, H, W), higher is better; valid: (1, H, W) bool.
+    ``executor`` runs the sweep's strips side by side (same result).
     """
-    depths = cost_volume_depths(cost_volume.inv_depth_min_max, cost_volume.depth_steps, device=keyframe.device)
-    cv = compute_cost_volume(
-        keyframe,
-        pose,
-        intrinsics,
-        frames,
-        poses,
-        [intrinsics] * len(frames),
-        depths,
-        alpha=cost_volume.alpha,
-        patch_size=cost_volume.patch_size,
+    depths = sweep_depths(cost_volume)
+    planes = [plane_homographies(views.intrinsics, views.pose, p, depths, views.hw) for p in poses]
+    return ssim_sweep(views.keyframe, frames, planes, radius=cost_volume.patch_size // 2 + 1, executor=executor)
+
+
+def sweep_volume_depth(
+    views: KeyframeViews,
+    sweep: SweepScores,
+    cost_volume: CostVolumeConfig,
+    classical: ClassicalDepthConfig,
+    combine: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (H, W) float32 metres and validity (H, W) bool of the best step of combined sweep scores."""
+    guide = None
+    if classical.aggregation == "guided":
+        guide = views.keyframe.astype(np.float32).mean(axis=2) / np.float32(UINT8_MAX)
+    volume = aggregated_volume(
+        sweep,
+        combine,
+        cost_volume.alpha,
+        classical.aggregation,
+        classical.aggregation_window,
+        guide,
+        classical.guided_eps,
     )
-    if combine == "weighted":
-        # C is 0 where the eq. 4 weights sum to 0: every frame flat or invalid.
-        return cv.cost_volume, cv.weights.sum(dim=1)[:, 0] > 0
-    if combine == "min":
-        frame_valid = cv.valid[:, :, 0]  # (B, F, H, W)
-        errors = cv.errors.masked_fill(~frame_valid[:, :, None], math.inf)
-        best = errors.amin(dim=1)
-        any_valid = frame_valid.any(dim=1)
-        return torch.where(any_valid[:, None], 1 - 2 * best, torch.zeros_like(best)), any_valid
-    raise ValueError(f"unknown temporal cost combination {combine!r}")
+    depth, ok = best_step(
+        volume, cost_volume.inv_depth_min_max, subpixel=classical.subpixel, min_margin=classical.min_cost_margin
+    )
+    return clamped(depth, ok, cost_volume)
 
 
 def temporal_depth(
-    views: KeyframeViews, cost_volume: CostVolumeConfig, classical: ClassicalDepthConfig, device: Device = "cpu"
+    views: KeyframeViews,
+    cost_volume: CostVolumeConfig,
+    classical: ClassicalDepthConfig,
+    executor: Executor | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """D_t: (H, W) float32 metres and (H, W) bool validity, from the temporal frames."""
+    """D_t: (H, W) float32 metres and (H, W) bool validity, from the temporal frames.
+
+    ``executor`` runs the sweep's strips side by side (same result).
+    """
     if not views.frames:
         raise ValueError(f"frame {views.frame_id}: D_t needs at least one temporal frame")
-    cost, valid = temporal_cost(
-        network_image(views.keyframe, device),
-        matrix(views.pose, device),
-        matrix(views.intrinsics, device),
-        [network_image(f, device) for f in views.frames],
-        [matrix(p, device) for p in views.frame_poses],
-        cost_volume,
-        classical.temporal_cost,
-    )
-    cost = _aggregate(cost, valid, views, classical, device)
-    depth, ok = best_step_depth(
-        cost, valid, cost_volume.inv_depth_min_max, subpixel=classical.subpixel, min_margin=classical.min_cost_margin
-    )
-    return _clamped(depth[0], ok[0], cost_volume)
-
-
-def _aggregate(cost, valid, views: KeyframeViews, classical: ClassicalDepthConfig, device: Device) -> torch.Tensor:
-    """The configured cost aggregation (``depth.classical.aggregation``)."""
-    if classical.aggregation == "box":
-        return aggregate_cost(cost, valid, classical.aggregation_window)
-    if classical.aggregation == "guided":
-        guide = unit_image(views.keyframe, device).mean(dim=1, keepdim=True)
-        return guided_aggregate(cost, guide, classical.aggregation_window, classical.guided_eps)
-    raise ValueError(f"unknown depth.classical.aggregation {classical.aggregation!r}")
+    sweep = sweep_frames(views, views.frames, views.frame_poses, cost_volume, executor)
+    return sweep_volume_depth(views, sweep, cost_volume, classical, classical.temporal_cost)
 
 
 def stereo_cost_volume_depth(
-    views: KeyframeViews, cost_volume: CostVolumeConfig, classical: ClassicalDepthConfig, device: Device = "cpu"
+    views: KeyframeViews,
+    cost_volume: CostVolumeConfig,
+    classical: ClassicalDepthConfig,
+    executor: Executor | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """D_t^S from the stereo cost volume C^S (single frame, so ``weighted`` = plain)."""
-    cost, valid = temporal_cost(
-        network_image(views.keyframe, device),
-        matrix(views.pose, device),
-        matrix(views.intrinsics, device),
-        [network_image(views.stereo, device)],
-        [matrix(views.stereo_pose, device)],
-        cost_volume,
-        "weighted",
-    )
-    cost = _aggregate(cost, valid, views, classical, device)
-    depth, ok = best_step_depth(
-        cost, valid, cost_volume.inv_depth_min_max, subpixel=classical.subpixel, min_margin=classical.min_cost_margin
-    )
-    return _clamped(depth[0], ok[0], cost_volume)
+    sweep = sweep_frames(views, [views.stereo], [views.stereo_pose], cost_volume, executor)
+    return sweep_volume_depth(views, sweep, cost_volume, classical, "weighted")
 
 
-def _clamped(depth: torch.Tensor, valid: torch.Tensor, cost_volume: CostVolumeConfig) -> tuple[np.ndarray, np.ndarray]:
+def clamped(depth: np.ndarray, valid: np.ndarray, cost_volume: CostVolumeConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Depth clamped to the cost volume's range (float32 metres) and the validity."""
     near, far = cost_volume.inv_depth_min_max
-    d = depth.clamp(1.0 / near, 1.0 / far).cpu().numpy().astype(np.float32)
-    return d, valid.cpu().numpy()
+    return np.clip(depth, 1.0 / near, 1.0 / far).astype(np.float32), valid
 
 
 # ------------------------------------------------------------------- SGBM
@@ -286,7 +171,8 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, sgbm: SGBMConfig, num_di
     """Left-image disparity of a rectified pair with OpenCV's StereoSGBM.
 
     Args:
-        left, right: (H, W, 3) uint8 RGB.
+        left: (H, W, 3) uint8 RGB of the left camera.
+        right: (H, W, 3) uint8 RGB of the right camera.
         sgbm: matcher settings.
         num_disparities: search range (multiple of 16), pixels.
 
@@ -335,7 +221,11 @@ def sgbm_depth(views: KeyframeViews, cost_volume: CostVolumeConfig, sgbm: SGBMCo
 
 
 def classical_depth(
-    views: KeyframeViews, cost_volume: CostVolumeConfig, classical: ClassicalDepthConfig, device: Device = "cpu"
+    views: KeyframeViews,
+    cost_volume: CostVolumeConfig,
+    classical: ClassicalDepthConfig,
+    device: Device = "cpu",
+    threads: int | None = None,
 ) -> DepthMaps:
     """The depth stage, classical backend: D_t and D_t^S of one keyframe.
 
@@ -343,16 +233,32 @@ def classical_depth(
         views: keyframe, temporal frames (at least one) and stereo frame.
         cost_volume: the ``cost_volume`` section.
         classical: the ``depth.classical`` section.
-        device: where the cost volumes are computed (SGBM runs on the CPU).
+        device: ignored: the classical backend runs on the CPU (OpenCV).
+        threads: CPU threads; None = OpenCV's thread count, which a stage
+            task sets to ``workflow.threads`` (datagen/threads.py). With more
+            than one, D_t^S and the strips of the temporal sweep run side by
+            side; the result is the same.
 
     Returns:
         :class:`DepthMaps` in metres with validity maps.
     """
-    temporal, temporal_valid = temporal_depth(views, cost_volume, classical, device)
+    del device
+    if not views.frames:
+        raise ValueError(f"frame {views.frame_id}: D_t needs at least one temporal frame")
     if classical.stereo == "sgbm":
-        static, static_valid = sgbm_depth(views, cost_volume, classical.sgbm)
+        static_job = functools.partial(sgbm_depth, views, cost_volume, classical.sgbm)
     elif classical.stereo == "cost_volume":
-        static, static_valid = stereo_cost_volume_depth(views, cost_volume, classical, device)
+        static_job = functools.partial(stereo_cost_volume_depth, views, cost_volume, classical)
     else:
         raise ValueError(f"unknown depth.classical.stereo {classical.stereo!r}")
+    threads = cv2.getNumThreads() if threads is None else threads
+    if threads <= 1:
+        temporal, temporal_valid = temporal_depth(views, cost_volume, classical)
+        static, static_valid = static_job()
+    else:
+        # D_t^S first: the sweep's strips keep the other threads busy while it runs.
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            static_future = pool.submit(static_job)
+            temporal, temporal_valid = temporal_depth(views, cost_volume, classical, pool)
+            static, static_valid = static_future.result()
     return DepthMaps(temporal, temporal_valid, static, static_valid)
