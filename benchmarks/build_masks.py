@@ -4,36 +4,54 @@ Cases, on one synthetic sequence (``datagen synth``, 256 x 512):
 
 1. ``classical``: configs/classical.yaml (files instances, classical depth,
    weight-free SSIM error, the improved moving rule);
-2. ``maskrcnn``: the same with Mask R-CNN instances (random weights: a
+2. ``classical-old-depth``: the same with the classical depth stage as it was
+   before its OpenCV plane sweep (benchmarks/depth_classical_baseline.py, a
+   frozen copy), put in the stage's place: old and new depth in one run;
+3. ``maskrcnn``: classical with Mask R-CNN instances (random weights: a
    forward pass costs the same whatever the weights; torchvision's default
    internal size, shorter side 800);
-3. ``vgg16``: the same with the VGG-16 perceptual error (random weights);
-4. ``maskrcnn+vgg16``: both (the paper's learned parts, classical depth).
+4. ``vgg16``: classical with the VGG-16 perceptual error (random weights);
+5. ``maskrcnn+vgg16``: both (the paper's learned parts, classical depth).
 
 Each case runs ``--repeats`` times in this process (``--workers 0``), each time
-into a fresh output folder (nothing cached) and with models built anew.
-Per stage the table gives the median of the per-frame task times over all
-frames and repeats; the first task of a model-using stage includes building
-the model, which the median leaves out (the ``setup s`` column gives the
-median of those first tasks). ``frames/s`` is frames over the run's wall
-time, median over repeats, model building included.
+into a fresh output folder (nothing cached) and with models built anew; the
+repeats of the cases alternate, so machine load hits them alike. Per stage the
+table gives the median of the per-frame task times over all frames and
+repeats; the first task of a model-using stage includes building the model,
+which the median leaves out (the ``setup s`` column gives the median of those
+first tasks). ``frames/s`` is frames over the run's wall time, median over
+repeats, model building included.
 
-    python benchmarks/build_masks.py [--frames 8] [--repeats 3] [--threads 2] [--cases classical vgg16]
+Also timed in the same run and thread setting, between the repeats: the
+official-algorithm cost volume (benchmarks/official_baseline.py; batch 1,
+256 x 512, 2 frames, 32 depth steps). The summary gives, per thread count,
+the classical depth stage old and new (s/frame, new / old; goal <= 0.25) and
+whole-pipeline seconds per frame of ``classical`` (wall time / frames:
+in-process, setup and export included) over the official cost volume's
+seconds (goal <= 0.4).
+
+    python benchmarks/build_masks.py [--frames 8] [--repeats 3] [--threads 1 2] [--cases classical vgg16]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
 CONFIG = REPO / "configs" / "classical.yaml"
 SIZE = (256, 512)
+OLD_DEPTH = "classical-old-depth"
 CASES = {
     "classical": [],
+    OLD_DEPTH: [],
     "maskrcnn": ["instances.backend=maskrcnn", "instances.maskrcnn.random_weights=true"],
     "vgg16": ["perceptual.backend=vgg16", "perceptual.vgg16.random_weights=true"],
     "maskrcnn+vgg16": [
@@ -44,6 +62,8 @@ CASES = {
     ],
 }
 STAGES = ("instances", "depth", "moving", "match", "export")
+DEPTH_GOAL = 0.25  # new / old classical depth, s/frame (issue 12)
+PIPELINE_GOAL = 0.4  # whole-pipeline s/frame over the official cost volume
 
 
 def run_case(dataset: Path, overrides: list[str], out: Path, threads: int):
@@ -69,6 +89,103 @@ def run_case(dataset: Path, overrides: list[str], out: Path, threads: int):
         )
 
 
+@contextlib.contextmanager
+def old_depth_stage():
+    """The depth stage's classical backend replaced by the frozen baseline (the pipeline imports it per task)."""
+    sys.path.insert(0, str(HERE))
+    import depth_classical_baseline
+
+    import datagen.stages.depth_classical as stage
+
+    new = stage.classical_depth
+    stage.classical_depth = depth_classical_baseline.classical_depth
+    try:
+        yield
+    finally:
+        stage.classical_depth = new
+
+
+def official_cost_volume(threads: int):
+    """A timer of the official-algorithm cost volume: batch 1, 256 x 512, 2 frames, 32 steps (seconds per call)."""
+    import torch
+
+    sys.path.insert(0, str(HERE))
+    from cost_volume import make_inputs
+    from official_baseline import baseline_cost_volume
+
+    inputs = make_inputs(1)
+
+    def timed() -> float:
+        saved = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            with torch.inference_mode():
+                start = time.perf_counter()
+                baseline_cost_volume(*inputs)
+                return time.perf_counter() - start
+        finally:
+            torch.set_num_threads(saved)
+
+    return timed
+
+
+def measure(dataset: Path, cases: list[str], repeats: int, threads: int, tmp: Path):
+    """Rows (case, per-stage medians, first-task medians, frames/s, s/frame) and the official cost volume's times."""
+    from workflows import worker_state
+
+    per_stage = {c: {s: [] for s in STAGES} for c in cases}
+    setup = {c: {s: [] for s in STAGES} for c in cases}
+    fps = {c: [] for c in cases}
+    spf = {c: [] for c in cases}
+    official = official_cost_volume(threads)
+    official()  # warm-up
+    official_s = []
+    for r in range(repeats):
+        for case in cases:
+            worker_state.clear()  # models are built anew, as in a fresh process
+            with old_depth_stage() if case == OLD_DEPTH else contextlib.nullcontext():
+                report = run_case(dataset, CASES[case], tmp / f"{case}-{threads}-{r}", threads)
+            if report.status != "ok":
+                raise RuntimeError(f"{case}: run failed ({report.status})")
+            for stage in STAGES:
+                done = sorted(
+                    (o for o in report.outcomes if o.id.stage == stage and o.status == "computed"),
+                    key=lambda o: o.started,
+                )
+                if done:
+                    setup[case][stage].append(done[0].seconds)
+                    per_stage[case][stage].extend(o.seconds for o in done[1:] or done)
+            fps[case].append(report.frames / report.wall_s)
+            spf[case].append(report.wall_s / report.frames)
+        official_s.append(official())
+    med = statistics.median
+    rows = [
+        (
+            c,
+            {s: med(v) for s, v in per_stage[c].items() if v},
+            {s: med(v) for s, v in setup[c].items() if v},
+            med(fps[c]),
+            med(spf[c]),
+        )
+        for c in cases
+    ]
+    return rows, official_s
+
+
+def print_table(rows, threads: int, frames: int, repeats: int) -> None:
+    print(
+        f"\nbuild-masks on the CPU (workflow.threads={threads}), {frames} frames of {SIZE[1]}x{SIZE[0]}, "
+        f"{repeats} repeats; seconds per frame (median; export: per sequence)"
+    )
+    head = f"{'case':<20}" + "".join(f"{s:>10}" for s in STAGES) + f"{'frames/s':>10}   setup s (first task)"
+    print(head)
+    print("-" * len(head))
+    for case, med, first, fps, _ in rows:
+        cells = "".join(f"{med.get(s, float('nan')):>10.3f}" for s in STAGES)
+        setup_text = ", ".join(f"{s} {first[s]:.2f}" for s in ("instances", "moving") if s in first)
+        print(f"{case:<20}{cells}{fps:>10.2f}   {setup_text}")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=8)
@@ -76,63 +193,47 @@ def main() -> int:
     p.add_argument(
         "--threads",
         type=int,
-        default=2,
+        nargs="+",
+        default=[1, 2],
         help="torch/OpenCV threads per stage task (workflow.threads; the target machine has 2 cores)",
     )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    p.add_argument("--cases", nargs="+", default=["classical", OLD_DEPTH], choices=list(CASES))
     args = p.parse_args()
 
-    import torch
-
     from datagen.synth import synthesize
-    from workflows import worker_state
 
-    torch.set_num_threads(args.threads)
+    summary = []
     with tempfile.TemporaryDirectory() as tmp:
         dataset = Path(tmp) / "dataset"
         synthesize(dataset, frames=args.frames, seed=args.seed, size=SIZE)
-        rows = []
-        for case in args.cases:
-            per_stage = {s: [] for s in STAGES}
-            setup = {s: [] for s in STAGES}
-            fps = []
-            for r in range(args.repeats):
-                worker_state.clear()  # models are built anew, as in a fresh process
-                report = run_case(dataset, CASES[case], Path(tmp) / f"{case}-{r}", args.threads)
-                if report.status != "ok":
-                    print(f"{case}: run failed ({report.status})", file=sys.stderr)
-                    return 1
-                for stage in STAGES:
-                    done = sorted(
-                        (o for o in report.outcomes if o.id.stage == stage and o.status == "computed"),
-                        key=lambda o: o.started,
-                    )
-                    if done:
-                        setup[stage].append(done[0].seconds)
-                        per_stage[stage].extend(o.seconds for o in done[1:] or done)
-                fps.append(report.frames / report.wall_s)
-            rows.append(
-                (
-                    case,
-                    {s: statistics.median(v) for s, v in per_stage.items() if v},
-                    {s: statistics.median(v) for s, v in setup.items() if v},
-                    statistics.median(fps),
-                )
-            )
-    print(
-        f"build-masks on the CPU (workflow.threads={args.threads}), {args.frames} frames of {SIZE[1]}x{SIZE[0]}, "
-        f"{args.repeats} repeats; seconds per frame (median; export: per sequence)"
-    )
+        for threads in args.threads:
+            rows, official_s = measure(dataset, args.cases, args.repeats, threads, Path(tmp))
+            print_table(rows, threads, args.frames, args.repeats)
+            by_case = {r[0]: r for r in rows}
+            summary.append((threads, by_case, statistics.median(official_s)))
+    print(f"\nsummary: seconds per frame, medians of {args.repeats} alternating repeats (this run only)")
     head = (
-        f"{'case':<16}" + "".join(f"{s:>10}" for s in STAGES) + f"{'frames/s':>10}   setup s (first task, model build)"
+        f"{'threads':>7} {'depth old':>10} {'depth new':>10} {'new/old':>8} {'pipeline':>9} "
+        f"{'official cv':>12} {'pipeline/official':>18}"
     )
     print(head)
     print("-" * len(head))
-    for case, med, first, fps in rows:
-        cells = "".join(f"{med.get(s, float('nan')):>10.3f}" for s in STAGES)
-        setup_text = ", ".join(f"{s} {first[s]:.2f}" for s in ("instances", "moving") if s in first)
-        print(f"{case:<16}{cells}{fps:>10.2f}   {setup_text}")
+    ok = True
+    for threads, by_case, official in summary:
+        old = by_case.get(OLD_DEPTH, (None, {}))[1].get("depth")
+        new = by_case.get("classical", (None, {}))[1].get("depth")
+        pipeline = by_case["classical"][4] if "classical" in by_case else None
+        ratio = new / old if old and new else None
+        over = pipeline / official if pipeline else None
+        ok &= (ratio is None or ratio <= DEPTH_GOAL) and (over is None or over <= PIPELINE_GOAL)
+        cell = lambda x, f: f"{x:{f}}" if x is not None else "-"
+        print(
+            f"{threads:>7} {cell(old, '>10.3f')} {cell(new, '>10.3f')} {cell(ratio, '>8.3f')} "
+            f"{cell(pipeline, '>9.3f')} {official:>12.3f} {cell(over, '>18.3f')}"
+        )
+    print(f"goals: depth new/old <= {DEPTH_GOAL}, pipeline/official <= {PIPELINE_GOAL}: {'met' if ok else 'NOT met'}")
+    print("load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()), "(other processes share these cores)")
     return 0
 
 
