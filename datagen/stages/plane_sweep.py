@@ -58,7 +58,8 @@ class SweepScores:
 
     Attributes:
         scores: (F, D, H, W) float32 ``1 - 2 pe`` in [-1, 1] (higher is
-            better), index 0 the farthest depth; meaningless where invalid.
+            better), index 0 the farthest depth; meaningless where invalid,
+            but finite (later filters multiply them by 0 there).
         valid: (F, H, W) bool, pixels each frame sees at every depth step.
     """
 
@@ -124,21 +125,17 @@ COLUMN_MULTIPLE = 16  # a strip computes the columns its valid pixels need, roun
 
 
 class _Keyframe:
-    """The keyframe's SSIM terms, (H + 2 HALO, 3, W) float32 each: rows interleave the channels.
+    """The keyframe's SSIM terms, (3, H + 2 HALO, W) float32 planes each, and their copy per strip.
 
-    With rows of R, G, B planes interleaved, the rows r0 .. r1 of all three
-    channels, cropped to any columns, are one evenly strided (3 (r1 - r0), w)
-    array, which is what OpenCV's element-wise functions take: a strip needs
-    no copy of the keyframe's terms.
+    A strip's copy (3, rows + 2 HALO, W) is contiguous per plane, so that any
+    column crop of it flattens to one evenly strided (3 n, w) array, which is
+    what OpenCV's element-wise functions take.
     """
 
     def __init__(self, keyframe: np.ndarray) -> None:
-        y = keyframe.astype(np.float32).transpose(0, 2, 1) * UINT8_SCALE  # (H, 3, W)
-        rows = lambda t: t.reshape(t.shape[0], -1)  # (H, 3W): OpenCV filters along rows and columns
-        h, w = keyframe.shape[:2]
-        sy = cv2.sepFilter2D(rows(y), -1, _ONES3, _ONES3, borderType=cv2.BORDER_REFLECT_101).reshape(h, 3, w)
-        syy = cv2.sepFilter2D(rows(y * y), -1, _ONES3, _ONES3, borderType=cv2.BORDER_REFLECT_101).reshape(h, 3, w)
-        # The box sums above mix the channels at columns 0 and W - 1 (no pixel there is valid).
+        y = np.ascontiguousarray(keyframe.transpose(2, 0, 1), dtype=np.float32) * UINT8_SCALE  # (3, H, W)
+        box = lambda t: np.stack([cv2.sepFilter2D(c, -1, _ONES3, _ONES3, borderType=cv2.BORDER_REFLECT_101) for c in t])
+        sy, syy = box(y), box(y * y)
         terms = {
             "y18": 2 * WINDOW * y,  # sum(x * 18 y) = 18 S_xy
             "two_sy": 2 * sy,
@@ -146,18 +143,18 @@ class _Keyframe:
             "k1": WINDOW * syy + WINDOW**2 * (C1 + C2),
         }
         # Replicated rows above and below: the halo of the first and last strip.
-        self.terms = {n: np.pad(t, ((HALO, HALO), (0, 0), (0, 0)), mode="edge") for n, t in terms.items()}
+        self.terms = {n: np.pad(t, ((0, 0), (HALO, HALO), (0, 0)), mode="edge") for n, t in terms.items()}
 
-    def crop(self, r0: int, r1: int, c0: int, c1: int) -> dict[str, np.ndarray]:
-        """The terms of keyframe rows r0 - HALO .. r1 + HALO - 1 and columns c0 .. c1 - 1, as (3 n, c1 - c0)."""
-        return {n: _flat(t[r0 : r1 + 2 * HALO, :, c0:c1]) for n, t in self.terms.items()}
+    def strip(self, r0: int, r1: int) -> dict[str, np.ndarray]:
+        """Contiguous copies of keyframe rows r0 - HALO .. r1 + HALO - 1, (3, n, W) each."""
+        return {n: np.ascontiguousarray(t[:, r0 : r1 + 2 * HALO]) for n, t in self.terms.items()}
 
 
 def _flat(x: np.ndarray) -> np.ndarray:
-    """(n, P, w) -> (n P, w), a view: the rows of an interleaved block are evenly strided."""
+    """(P, n, w) -> (P n, w), a view: the planes' rows must be evenly strided."""
     flat = x.reshape(-1, x.shape[-1])
     if not np.may_share_memory(flat, x):
-        raise AssertionError("interleaved planes must flatten to a view")
+        raise AssertionError("planes must flatten to a view")
     return flat
 
 
@@ -197,8 +194,8 @@ class _Scratch:
         n = rows + 2 * HALO
         return _StripViews(
             self._take("warped", (n, width, 4)),
-            self._take("stack", (3, n, 3, width)),
-            self._take("sums", (3, n, 3, width)),
+            self._take("stack", (3, 3, n, width)),
+            self._take("sums", (3, 3, n, width)),
             self._take("junk", (n, width)),
             self._take("weighted", (n - 2, width)),
             self._take("mean", (n - 2, width)),
@@ -208,19 +205,18 @@ class _Scratch:
 class _StripViews:
     """The arrays of one strip crop (n = rows + 2 HALO rows, w columns), flat where OpenCV needs 2-D.
 
-    ``stack`` holds x, x^2 and 18 x y, each (n, 3, w) with interleaved channel
-    rows; ``sums`` their 3x3 window sums. Once summed, ``stack`` holds the
-    formula's temporaries.
+    ``stack`` holds x, x^2 and 18 x y, each (3, n, w) planes; ``sums`` their
+    3x3 window sums. Once summed, ``stack`` holds the formula's temporaries.
     """
 
     def __init__(self, warped, stack, sums, junk, weighted, mean) -> None:
         self.warped, self.weighted, self.mean = warped, weighted, mean
-        self.planes = [stack[0, :, c] for c in range(3)] + [junk]  # where the warp's channels go
+        self.planes = [stack[0, c] for c in range(3)] + [junk]  # where the warp's channels go
         self.x, self.xx, self.xy = (_flat(q) for q in stack)
-        self.rows = [q.reshape(q.shape[0], -1) for q in stack]  # (n, 3 w) for the 3x3 sums
-        self.sum_rows = [q.reshape(q.shape[0], -1) for q in sums]
+        # All nine planes as one (9 n, w) image for one 3x3 sum: rows where two planes meet are halo rows.
+        self.all, self.all_sums = stack.reshape(-1, stack.shape[-1]), sums.reshape(-1, sums.shape[-1])
         self.sx, self.sxx, self.sxy = (_flat(q) for q in sums)
-        self.ssim = stack[2]  # (n, 3, w): the result
+        self.ssim = stack[2]  # (3, n, w): the result
 
 
 def ssim_sweep(
@@ -247,14 +243,14 @@ def ssim_sweep(
             None = one after the other in this thread. The result is the same.
 
     Returns:
-        :class:`SweepScores`; scores are 0 where the frame's validity is False.
+        :class:`SweepScores`.
     """
     h, w = keyframe.shape[:2]
     if h < 2 * radius + 1 or w < 2 * radius + 1:
         raise ValueError(f"image of {h} x {w} pixels is too small for a sweep with a border of {radius}")
     n_depths = len(homographies[0])
     key = _Keyframe(keyframe)
-    # Pixels a frame does not see keep a score of 0 (finite, so no NaN spreads in later filters).
+    # Rows of a strip no pixel of which a frame sees keep a score of 0 (finite: no NaN spreads later).
     scores = np.zeros((len(frames), n_depths, h, w), np.float32)
     valid = np.stack([sweep_validity(planes, (h, w), radius) for planes in homographies])
     sources = [np.dstack([f, f[..., :1]]).astype(np.float32) * UINT8_SCALE for f in frames]
@@ -264,10 +260,11 @@ def ssim_sweep(
     def strip(r0: int, r1: int) -> None:
         scratch = getattr(local, "scratch", None) or _Scratch()
         local.scratch = scratch
+        terms = key.strip(r0, r1)
         for f, (source, planes) in enumerate(zip(sources, homographies)):
             span = _column_span(valid[f, r0:r1], w)
             if span is not None:
-                _sweep_strip(source, planes, key, (r0, r1), span, weights, scratch, scores[f])
+                _sweep_strip(source, planes, terms, (r0, r1), span, weights, scratch, scores[f])
 
     jobs = [functools.partial(strip, r0, r1) for r0, r1 in _strips(h, strip_rows)]
     if executor is None:
@@ -279,12 +276,12 @@ def ssim_sweep(
     return SweepScores(scores, valid)
 
 
-def _sweep_strip(source, planes, key: _Keyframe, rows, span, weights, scratch: _Scratch, out: np.ndarray) -> None:
+def _sweep_strip(source, planes, terms: dict, rows, span, weights, scratch: _Scratch, out: np.ndarray) -> None:
     """Scores of one frame for keyframe rows r0 .. r1 - 1 at every depth, into ``out`` (D, H, W)."""
     (r0, r1), (c0, c1) = rows, span
     v = scratch.views(r1 - r0, c1 - c0)
-    k = key.crop(r0, r1, c0, c1)
-    s = [v.ssim[1:-1, c] for c in range(3)]  # rows r0 - 1 .. r1: their window sums are right
+    k = {n: _flat(t[:, :, c0:c1]) for n, t in terms.items()}
+    s = [v.ssim[c, 1:-1] for c in range(3)]  # rows r0 - 1 .. r1: their window sums are right
     wr, wg, wb = weights
     # Keyframe rows r0 - HALO .. r1 + HALO - 1 and columns c0 ..: shift the destination by (c0, r0 - HALO).
     shift = np.array([[1.0, 0, c0], [0, 1.0, r0 - HALO], [0, 0, 1.0]])
@@ -317,8 +314,7 @@ def _strip_ssim(source: np.ndarray, g: np.ndarray, key: dict, v: _StripViews) ->
     cv2.split(v.warped, v.planes)
     cv2.multiply(v.x, v.x, dst=v.xx)
     cv2.multiply(v.x, key["y18"], dst=v.xy)
-    for q, total in zip(v.rows, v.sum_rows):
-        cv2.sepFilter2D(q, -1, _ONES3, _ONES3, dst=total, borderType=cv2.BORDER_REFLECT_101)
+    cv2.sepFilter2D(v.all, -1, _ONES3, _ONES3, dst=v.all_sums, borderType=cv2.BORDER_REFLECT_101)
     a, b, c = v.x, v.xx, v.xy  # temporaries from here on
     # SSIM on window sums, numerator and denominator scaled by 81^2 (monorec/ssim.py):
     # (2 Sx Sy + 81 C1)(18 Sxy - 2 Sx Sy + 81 C2) / ((Sx^2 + Sy^2 + 81 C1)(9 Sxx - Sx^2 + 9 Syy - Sy^2 + 81 C2)).

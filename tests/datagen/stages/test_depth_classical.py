@@ -1,22 +1,14 @@
-"""Classical depth: best-step refinement, validity flags, SGBM range and left band, on exact scenes."""
+"""Classical depth: sub-step refinement, validity flags, SGBM range and left band, threads, on exact scenes."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
-import torch
 from helpers.mask_scenes import BACK_Z, BASELINE, FOCAL, OBJECT_Z, H, W, scene
 
 from datagen.config import load_pipeline_config
-from datagen.stages.depth_classical import (
-    aggregate_cost,
-    best_step_depth,
-    classical_depth,
-    guided_aggregate,
-    sgbm_depth,
-    sgbm_disparity_range,
-    temporal_depth,
-)
+from datagen.stages.depth_classical import classical_depth, sgbm_depth, sgbm_disparity_range, temporal_depth
 from datagen.stages.views import KeyframeViews
 
 
@@ -29,51 +21,55 @@ def abs_rel(pred, gt, valid):
     return float(np.median(np.abs(pred[valid] - gt[valid]) / gt[valid]))
 
 
-def test_best_step_recovers_a_parabola_vertex_between_steps():
-    steps = 32
-    near, far = 0.33, 0.0025
-    true_index = 10.3
-    k = torch.arange(steps, dtype=torch.float32).view(1, steps, 1, 1)
-    cost = 1 - 0.01 * (k - true_index) ** 2  # a parabola in the step index = in inverse depth
-    cost = cost.expand(1, steps, 2, 3).clone()
-    valid = torch.ones(1, 2, 3, dtype=torch.bool)
-    depth, ok = best_step_depth(cost, valid, (near, far), subpixel=True, min_margin=0.0)
-    expected = 1 / (far + true_index * (near - far) / (steps - 1))
-    assert ok.all()
-    assert torch.allclose(depth, torch.full_like(depth, expected), rtol=1e-4)
-    coarse, _ = best_step_depth(cost, valid, (near, far), subpixel=False, min_margin=0.0)
-    assert torch.allclose(coarse, torch.full_like(coarse, 1 / (far + 10 * (near - far) / (steps - 1))), rtol=1e-5)
+def test_sub_step_refinement_on_a_plane_between_steps():
+    # A textured wall facing the camera at depths between two steps of a 16-step sweep.
+    depth_steps, near, far = 16, 0.33, 0.0025
+    step = (near - far) / (depth_steps - 1)
+    errors = {True: [], False: []}  # median |1/D_t - 1/z| in steps, with and without the parabola
+    for index in (9.25, 9.4, 9.6):
+        true_inv = far + index * step
+        views = _wall(1 / true_inv)
+        for subpixel in (True, False):
+            c = load_pipeline_config(
+                None,
+                [
+                    f"cost_volume.depth_steps={depth_steps}",
+                    "depth.classical.aggregation_window=5",
+                    f"depth.classical.subpixel={str(subpixel).lower()}",
+                ],
+            )
+            depth, valid = temporal_depth(views, c.cost_volume, c.depth.classical)
+            assert valid.mean() > 0.5
+            errors[subpixel].append(float(np.median(np.abs(1 / depth[valid] - true_inv)) / step))
+    # The nearest steps are 0.25-0.6 steps away; the vertex is within 0.2 of the truth (the network's
+    # pixel convention, read at u W / (W - 1) - 0.5, biases the volume by a few hundredths of a step).
+    assert max(errors[True]) < 0.2
+    assert np.mean(errors[True]) < 0.6 * np.mean(errors[False])
 
 
-def test_flat_volume_and_pixels_no_frame_sees_are_invalid():
-    cost = torch.zeros(1, 8, 2, 2)
-    cost[0, 3, 0, 0] = 0.5  # a real minimum at one pixel
-    valid = torch.ones(1, 2, 2, dtype=torch.bool)
-    valid[0, 1, 1] = False
-    _, ok = best_step_depth(cost, valid, (0.33, 0.0025), subpixel=True, min_margin=0.0)
-    assert ok.tolist() == [[[True, False], [False, False]]]
+def _wall(z: float) -> KeyframeViews:
+    """A textured fronto-parallel wall at depth z (metres), frames 1 m behind and ahead."""
+    from helpers.monorec_scenes import Plane, intrinsics, pose, render
 
-
-def test_end_steps_are_not_refined():
-    cost = torch.linspace(1, 0, 8).view(1, 8, 1, 1)  # best at step 0 (farthest)
-    depth, ok = best_step_depth(
-        cost, torch.ones(1, 1, 1, dtype=torch.bool), (0.33, 0.0025), subpixel=True, min_margin=0.0
+    k = intrinsics(H, W, FOCAL)
+    poses = {"prev": pose(x=-0.2, z=-1.0), "key": pose(), "next": pose(x=0.2, z=1.0), "stereo": pose(x=BASELINE)}
+    images = {}
+    for name, p in poses.items():
+        img, _ = render([Plane(z, seed=5)], k, p, H, W)
+        images[name] = np.clip(np.rint((img.permute(1, 2, 0).numpy() + 0.5) * 255), 0, 255).astype(np.uint8)
+    s = np.eye(4, dtype=np.float32)
+    s[0, 3] = BASELINE
+    return KeyframeViews(
+        frame_id=1,
+        keyframe=images["key"],
+        pose=poses["key"].numpy(),
+        intrinsics=k.numpy(),
+        stereo=images["stereo"],
+        stereo_transform=s,
+        frame_ids=(0, 2),
+        frames=(images["prev"], images["next"]),
+        frame_poses=(poses["prev"].numpy(), poses["next"].numpy()),
     )
-    assert ok.all() and float(depth) == pytest.approx(400.0)
-
-
-def test_aggregation_keeps_a_constant_volume_and_ignores_invalid_pixels():
-    cost = torch.rand(1, 4, 9, 9)
-    const = torch.full((1, 4, 9, 9), 0.3)
-    valid = torch.ones(1, 9, 9, dtype=torch.bool)
-    assert torch.allclose(aggregate_cost(const, valid, 5), const)
-    assert torch.equal(aggregate_cost(cost, valid, 1), cost)
-    spoiled = const.clone()
-    spoiled[:, :, 4, 4] = 9.0
-    valid[0, 4, 4] = False
-    assert torch.allclose(aggregate_cost(spoiled, valid, 5)[:, :, 3:6, 3:6], const[:, :, 3:6, 3:6])
-    guide = torch.rand(1, 1, 9, 9)
-    assert torch.allclose(guided_aggregate(const, guide, 5, 1e-3), const, atol=1e-5)
 
 
 def test_temporal_depth_of_static_scene(cfg):
@@ -151,3 +147,19 @@ def test_moving_object_gets_a_wrong_temporal_depth(cfg):
     wall = (np.abs(gt - BACK_Z) < 0.01) & maps.temporal_valid & maps.static_valid
     wall_ratio = np.maximum(maps.temporal[wall] / maps.static[wall], maps.static[wall] / maps.temporal[wall])
     assert np.median(wall_ratio) < 1.1
+
+
+@pytest.mark.parametrize("stereo", ["sgbm", "cost_volume"])
+def test_threads_give_the_same_depths(stereo):
+    c = load_pipeline_config(None, [f"depth.classical.stereo={stereo}", "depth.classical.aggregation_window=5"])
+    views, _ = scene(object_shift=0.3)
+    one = classical_depth(views, c.cost_volume, c.depth.classical, threads=1)
+    two = classical_depth(views, c.cost_volume, c.depth.classical, threads=2)
+    for a, b in zip(one.__dict__.values(), two.__dict__.values()):
+        assert np.array_equal(a, b)
+
+
+def test_unknown_stereo_method_raises(cfg):
+    views, _ = scene()
+    with pytest.raises(ValueError, match="stereo"):
+        classical_depth(views, cfg.cost_volume, dataclasses.replace(cfg.depth.classical, stereo="laser"))
