@@ -1,11 +1,15 @@
 """Benchmark: seconds and peak memory per cost volume, monorec vs the official algorithm.
 
-    python benchmarks/cost_volume.py [--repeats 3] [--batches 1 4]
+    python benchmarks/cost_volume.py [--repeats 3] [--batches 1 4] [--device cpu|cuda]
 
 Timing runs both implementations alternately in one subprocess per batch size
 (2 threads), so that varying machine load affects both alike; the speed-up is
 given for the median and the minimum wall time and for CPU time. Peak resident
-memory (``ru_maxrss``) comes from a separate single-run subprocess per case. Inputs: 2 frames,
+memory (``ru_maxrss``) comes from a separate single-run subprocess per case;
+with ``--device cuda`` the inputs and both implementations live on the GPU,
+every timed call ends with ``torch.cuda.synchronize()``, and the memory
+columns are the peak of ``torch.cuda.max_memory_allocated`` instead (without a
+CUDA device the option is refused with exit code 2). Inputs: 2 frames,
 32 depth steps, 256 x 512, seeded synthetic textures with KITTI-like intrinsics
 and forward motion. The outputs of both implementations are compared (max abs
 difference of the cost volume and of the single-frame volumes) in the same run.
@@ -31,8 +35,11 @@ HEIGHT, WIDTH, THREADS = 256, 512, 2
 TOLERANCE = 1e-3
 
 
-def make_inputs(batch: int, height: int = HEIGHT, width: int = WIDTH, seed: int = 0):
-    """Keyframe, pose, intrinsics, 2 frames, their poses and intrinsics (lists), depths."""
+def make_inputs(batch: int, height: int = HEIGHT, width: int = WIDTH, seed: int = 0, device: str = "cpu"):
+    """Keyframe, pose, intrinsics, 2 frames, their poses and intrinsics (lists), depths; on ``device``.
+
+    The random images are drawn on the CPU, so every device gets the same inputs.
+    """
     from monorec.cost_volume import cost_volume_depths
 
     g = torch.Generator().manual_seed(seed)
@@ -55,16 +62,18 @@ def make_inputs(batch: int, height: int = HEIGHT, width: int = WIDTH, seed: int 
         p[0, 2], p[2, 0] = math.sin(a), -math.sin(a)
         poses.append(p.expand(batch, 4, 4).contiguous())
     keyframe_pose = torch.eye(4).expand(batch, 4, 4).contiguous()
-    return image(), keyframe_pose, k, [image(), image()], poses, [k, k], cost_volume_depths()
+    inputs = (image(), keyframe_pose, k, [image(), image()], poses, [k, k], cost_volume_depths())
+    to = lambda x: [t.to(device) for t in x] if isinstance(x, list) else x.to(device)
+    return tuple(to(x) for x in inputs)
 
 
-def _implementations(batch: int):
+def _implementations(batch: int, device: str = "cpu"):
     sys.path.insert(0, str(HERE))
     from official_baseline import baseline_cost_volume
 
     from monorec.cost_volume import compute_cost_volume
 
-    args = make_inputs(batch)
+    args = make_inputs(batch, device=device)
 
     def ours():
         cv = compute_cost_volume(*args)
@@ -73,40 +82,57 @@ def _implementations(batch: int):
     return {"baseline": lambda: baseline_cost_volume(*args), "monorec": ours}
 
 
-def _time_worker(batch: int, repeats: int) -> None:
+def _sync(device: str) -> None:
+    if device == "cuda":
+        torch.cuda.synchronize()
+
+
+def _time_worker(batch: int, repeats: int, device: str) -> None:
     """Both implementations in one process, alternating, so machine load hits both alike."""
     torch.set_num_threads(THREADS)
-    impls = _implementations(batch)
+    impls = _implementations(batch, device)
     wall = {name: [] for name in impls}
     cpu = {name: [] for name in impls}
     with torch.inference_mode():
         for name, fn in impls.items():  # warm-up, not timed
             fn()
+        _sync(device)
         for _ in range(repeats):
             for name, fn in impls.items():
                 start_wall, start_cpu = time.perf_counter(), time.process_time()
                 fn()
+                _sync(device)
                 wall[name].append(time.perf_counter() - start_wall)
                 cpu[name].append(time.process_time() - start_cpu)
     print(json.dumps({"wall": wall, "cpu": cpu}))
 
 
-def _memory_worker(impl: str, batch: int, out_file: str) -> None:
-    """One run of one implementation: its peak resident memory, and its outputs."""
+def _memory_worker(impl: str, batch: int, out_file: str, device: str) -> None:
+    """One run of one implementation: its peak memory in KiB (resident, or CUDA allocated), and its outputs."""
     import resource
 
     torch.set_num_threads(THREADS)
-    fn = _implementations(batch)[impl]
-    rss_inputs = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    fn = _implementations(batch, device)[impl]
+    if device == "cuda":
+        torch.cuda.synchronize()
+        rss_inputs = torch.cuda.memory_allocated() // 1024
+        torch.cuda.reset_peak_memory_stats()
+    else:
+        rss_inputs = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     with torch.inference_mode():
         cost_volume, single = fn()
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    torch.save({"cost_volume": cost_volume, "single_frame_cvs": list(single)}, out_file)
+    if device == "cuda":
+        torch.cuda.synchronize()
+        peak = torch.cuda.max_memory_allocated() // 1024
+    else:
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    cpu = lambda t: t.detach().cpu()
+    torch.save({"cost_volume": cpu(cost_volume), "single_frame_cvs": [cpu(x) for x in single]}, out_file)
     print(json.dumps({"peak_kib": peak, "inputs_kib": rss_inputs}))
 
 
-def _subprocess(*worker_args) -> dict:
-    cmd = [sys.executable, __file__, "--worker", *map(str, worker_args)]
+def _subprocess(device: str, *worker_args) -> dict:
+    cmd = [sys.executable, __file__, "--device", device, "--worker", *map(str, worker_args)]
     env = dict(os.environ, OMP_NUM_THREADS=str(THREADS))
     done = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -116,22 +142,28 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 4])
+    parser.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.device == "cuda" and not torch.cuda.is_available():
+        print("--device cuda: no CUDA device is available here (torch.cuda.is_available() is False)", file=sys.stderr)
+        return 2
     if args.worker:
         kind, *rest = args.worker
         if kind == "time":
-            _time_worker(int(rest[0]), int(rest[1]))
+            _time_worker(int(rest[0]), int(rest[1]), args.device)
         else:
-            _memory_worker(rest[0], int(rest[1]), rest[2])
+            _memory_worker(rest[0], int(rest[1]), rest[2], args.device)
         return 0
 
+    memory = "peak CUDA" if args.device == "cuda" else "peak RSS"
+    device = torch.cuda.get_device_name() if args.device == "cuda" else f"CPU, {THREADS} threads"
     print(
-        f"cost volume, {HEIGHT}x{WIDTH}, 2 frames, 32 depth steps, {THREADS} threads, {args.repeats} timed runs "
-        "each (alternating implementations, after one warm-up); peak RSS from a separate single-run process"
+        f"cost volume on {device}, {HEIGHT}x{WIDTH}, 2 frames, 32 depth steps, {args.repeats} timed runs "
+        f"each (alternating implementations, after one warm-up); {memory} memory from a separate single-run process"
     )
     header = (
-        f"{'batch':>5} {'implementation':>15} {'median s':>9} {'min s':>7} {'CPU s':>7} {'peak RSS MiB':>13} "
+        f"{'batch':>5} {'implementation':>15} {'median s':>9} {'min s':>7} {'CPU s':>7} {memory + ' MiB':>13} "
         f"{'+over inputs':>13} {'speed-up (median/min/CPU)':>26}"
     )
     print(header)
@@ -139,9 +171,10 @@ def main() -> int:
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         for batch in args.batches:
-            timing = _subprocess("time", batch, args.repeats)
+            timing = _subprocess(args.device, "time", batch, args.repeats)
             memory = {
-                impl: _subprocess("memory", impl, batch, Path(tmp) / f"{impl}.pt") for impl in ("baseline", "monorec")
+                impl: _subprocess(args.device, "memory", impl, batch, Path(tmp) / f"{impl}.pt")
+                for impl in ("baseline", "monorec")
             }
             stats = {
                 impl: (

@@ -41,7 +41,7 @@ def baseline_cost_volume(
     channel_weights=(5 / 32, 16 / 32, 11 / 32),
     patch_size=3,
 ):
-    """Same arguments as ``monorec.cost_volume.compute_cost_volume`` (lists, depths (D,)).
+    """Same arguments as ``monorec.cost_volume.compute_cost_volume`` (lists, depths (D,)), on any one device.
 
     Returns:
         ``(cost_volume (B, D, H, W), single_frame_cvs: F x (B, D, H, W))``.
@@ -49,16 +49,20 @@ def baseline_cost_volume(
     b, c, h, w = keyframe.shape
     n_d = depths.shape[0]
     radius = patch_size // 2 + 1
-    kernel = (torch.tensor(channel_weights) / patch_size**2).view(1, c, 1, 1, 1).repeat(1, 1, 1, patch_size, patch_size)
-    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
-    coords = torch.stack([xs.reshape(-1), ys.reshape(-1), torch.ones(h * w)])
-    border = torch.zeros(1, 1, h, w)
+    dev = dict(device=keyframe.device)  # everything made here lives where the inputs do (CPU or CUDA)
+    kernel = torch.tensor(channel_weights, **dev) / patch_size**2
+    kernel = kernel.view(1, c, 1, 1, 1).repeat(1, 1, 1, patch_size, patch_size)
+    ys, xs = torch.meshgrid(
+        torch.arange(h, dtype=torch.float32, **dev), torch.arange(w, dtype=torch.float32, **dev), indexing="ij"
+    )
+    coords = torch.stack([xs.reshape(-1), ys.reshape(-1), torch.ones(h * w, **dev)])
+    border = torch.zeros(1, 1, h, w, **dev)
     border[..., radius : h - radius, radius : w - radius] = 1
     cost_volumes, single = [], [[] for _ in frames]
     for i_b in range(b):
         inv_k = torch.inverse(keyframe_intrinsics[i_b])
         cam = depths.view(n_d, 1, 1) * (inv_k[:3, :3] @ coords).unsqueeze(0)
-        cam = torch.cat([cam, torch.ones(n_d, 1, h * w)], 1)
+        cam = torch.cat([cam, torch.ones(n_d, 1, h * w, **dev)], 1)
         warped_images, warped_masks = [], []
         for i_f, image in enumerate(frames):
             t = torch.inverse(poses[i_f][i_b]) @ keyframe_pose[i_b]

@@ -195,7 +195,7 @@ class _Scratch:
         return _StripViews(
             self._take("warped", (n, width, 4)),
             self._take("stack", (3, 3, n, width)),
-            self._take("sums", (3, 3, n, width)),
+            self._take("temp", (3, n, width)),
             self._take("junk", (n, width)),
             self._take("weighted", (n - 2, width)),
             self._take("mean", (n - 2, width)),
@@ -205,18 +205,19 @@ class _Scratch:
 class _StripViews:
     """The arrays of one strip crop (n = rows + 2 HALO rows, w columns), flat where OpenCV needs 2-D.
 
-    ``stack`` holds x, x^2 and 18 x y, each (3, n, w) planes; ``sums`` their
-    3x3 window sums. Once summed, ``stack`` holds the formula's temporaries.
+    ``stack`` holds x, x^2 and 18 x y, each (3, n, w) planes, then (in place)
+    their 3x3 window sums, then the formula's terms; the fewer arrays, the
+    more of them stay in the CPU cache.
     """
 
-    def __init__(self, warped, stack, sums, junk, weighted, mean) -> None:
+    def __init__(self, warped, stack, temp, junk, weighted, mean) -> None:
         self.warped, self.weighted, self.mean = warped, weighted, mean
         self.planes = [stack[0, c] for c in range(3)] + [junk]  # where the warp's channels go
         self.x, self.xx, self.xy = (_flat(q) for q in stack)
         # All nine planes as one (9 n, w) image for one 3x3 sum: rows where two planes meet are halo rows.
-        self.all, self.all_sums = stack.reshape(-1, stack.shape[-1]), sums.reshape(-1, sums.shape[-1])
-        self.sx, self.sxx, self.sxy = (_flat(q) for q in sums)
-        self.ssim = stack[2]  # (3, n, w): the result
+        self.all = stack.reshape(-1, stack.shape[-1])
+        self.temp = _flat(temp)
+        self.ssim = temp  # (3, n, w): the result
 
 
 def ssim_sweep(
@@ -296,7 +297,7 @@ def _sweep_strip(source, planes, terms: dict, rows, span, weights, scratch: _Scr
 
 
 def _strip_ssim(source: np.ndarray, g: np.ndarray, key: dict, v: _StripViews) -> None:
-    """SSIM per channel of one warped strip crop, into ``v.ssim`` (n, 3, w).
+    """SSIM per channel of one warped strip crop, into ``v.ssim`` (3, n, w).
 
     Right except in the first and last row and column (their window reaches
     past the strip, or into the next channel's row), which may even be inf.
@@ -314,17 +315,19 @@ def _strip_ssim(source: np.ndarray, g: np.ndarray, key: dict, v: _StripViews) ->
     cv2.split(v.warped, v.planes)
     cv2.multiply(v.x, v.x, dst=v.xx)
     cv2.multiply(v.x, key["y18"], dst=v.xy)
-    cv2.sepFilter2D(v.all, -1, _ONES3, _ONES3, dst=v.all_sums, borderType=cv2.BORDER_REFLECT_101)
-    a, b, c = v.x, v.xx, v.xy  # temporaries from here on
+    # In place (OpenCV's separable filter buffers its rows): x, x^2, 18 x y become their window sums.
+    cv2.sepFilter2D(v.all, -1, _ONES3, _ONES3, dst=v.all, borderType=cv2.BORDER_REFLECT_101)
+    sx, sxx, sxy, p = v.x, v.xx, v.xy, v.temp
     # SSIM on window sums, numerator and denominator scaled by 81^2 (monorec/ssim.py):
-    # (2 Sx Sy + 81 C1)(18 Sxy - 2 Sx Sy + 81 C2) / ((Sx^2 + Sy^2 + 81 C1)(9 Sxx - Sx^2 + 9 Syy - Sy^2 + 81 C2)).
-    cv2.multiply(v.sx, key["two_sy"], dst=a)  # p = 2 Sx Sy
-    cv2.addWeighted(v.sxy, 1.0, a, -1.0, WINDOW**2 * C2, dst=b)
-    cv2.add(a, WINDOW**2 * C1, dst=a)
-    cv2.multiply(a, b, dst=a)  # numerator
-    cv2.multiply(v.sx, v.sx, dst=b)
-    cv2.add(b, key["sy2_c1"], dst=b)  # first factor of the denominator
-    cv2.scaleAdd(v.sxx, float(WINDOW), key["k1"], dst=c)
-    cv2.subtract(c, b, dst=c)  # 9 Sxx - Sx^2 + 9 Syy - Sy^2 + 81 C2
-    cv2.multiply(b, c, dst=b)
-    cv2.divide(a, b, dst=c)
+    # (2 Sx Sy + 81 C1)(18 Sxy - 2 Sx Sy + 81 C2) / ((Sx^2 + Sy^2 + 81 C1)(9 Sxx - Sx^2 + 9 Syy - Sy^2 + 81 C2)),
+    # each term written over a sum it no longer needs.
+    cv2.multiply(sx, key["two_sy"], dst=p)  # 2 Sx Sy
+    cv2.addWeighted(sxy, 1.0, p, -1.0, WINDOW**2 * C2, dst=sxy)
+    cv2.add(p, WINDOW**2 * C1, dst=p)
+    cv2.multiply(p, sxy, dst=p)  # numerator
+    cv2.multiply(sx, sx, dst=sx)
+    cv2.add(sx, key["sy2_c1"], dst=sx)  # first factor of the denominator
+    cv2.scaleAdd(sxx, float(WINDOW), key["k1"], dst=sxx)
+    cv2.subtract(sxx, sx, dst=sxx)  # 9 Sxx - Sx^2 + 9 Syy - Sy^2 + 81 C2
+    cv2.multiply(sx, sxx, dst=sx)
+    cv2.divide(p, sx, dst=p)
