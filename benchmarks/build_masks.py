@@ -26,9 +26,9 @@ Also timed in the same run and thread setting, between the repeats: the
 official-algorithm cost volume (benchmarks/official_baseline.py; batch 1,
 256 x 512, 2 frames, 32 depth steps). The summary gives, per thread count,
 the classical depth stage old and new (s/frame, new / old; goal <= 0.25) and
-whole-pipeline seconds per frame of ``classical`` (wall time / frames:
-in-process, setup and export included) over the official cost volume's
-seconds (goal <= 0.4).
+whole-pipeline seconds per frame (wall time / frames: in-process, setup and
+export included) with the old and the new depth stage, and each over the
+official cost volume's seconds (goal for the new <= 0.4).
 
     python benchmarks/build_masks.py [--frames 8] [--repeats 3] [--threads 1 2] [--cases classical vgg16]
 """
@@ -214,23 +214,26 @@ def main() -> int:
             summary.append((threads, by_case, statistics.median(official_s)))
     print(f"\nsummary: seconds per frame, medians of {args.repeats} alternating repeats (this run only)")
     head = (
-        f"{'threads':>7} {'depth old':>10} {'depth new':>10} {'new/old':>8} {'pipeline':>9} "
-        f"{'official cv':>12} {'pipeline/official':>18}"
+        f"{'threads':>7} {'depth old':>10} {'depth new':>10} {'new/old':>8} {'pipeline old':>13} {'new':>6} "
+        f"{'official cv':>12} {'pipeline/official old':>22} {'new':>6}"
     )
     print(head)
     print("-" * len(head))
     ok = True
     for threads, by_case, official in summary:
-        old = by_case.get(OLD_DEPTH, (None, {}))[1].get("depth")
-        new = by_case.get("classical", (None, {}))[1].get("depth")
-        pipeline = by_case["classical"][4] if "classical" in by_case else None
+        depth = lambda case: by_case[case][1].get("depth") if case in by_case else None
+        pipeline = lambda case: by_case[case][4] if case in by_case else None
+        old, new = depth(OLD_DEPTH), depth("classical")
         ratio = new / old if old and new else None
-        over = pipeline / official if pipeline else None
-        ok &= (ratio is None or ratio <= DEPTH_GOAL) and (over is None or over <= PIPELINE_GOAL)
+        over = {c: pipeline(c) / official if pipeline(c) else None for c in (OLD_DEPTH, "classical")}
+        ok &= (ratio is None or ratio <= DEPTH_GOAL) and (
+            over["classical"] is None or over["classical"] <= PIPELINE_GOAL
+        )
         cell = lambda x, f: f"{x:{f}}" if x is not None else "-"
         print(
             f"{threads:>7} {cell(old, '>10.3f')} {cell(new, '>10.3f')} {cell(ratio, '>8.3f')} "
-            f"{cell(pipeline, '>9.3f')} {official:>12.3f} {cell(over, '>18.3f')}"
+            f"{cell(pipeline(OLD_DEPTH), '>13.3f')} {cell(pipeline('classical'), '>6.3f')} {official:>12.3f} "
+            f"{cell(over[OLD_DEPTH], '>22.3f')} {cell(over['classical'], '>6.3f')}"
         )
     print(f"goals: depth new/old <= {DEPTH_GOAL}, pipeline/official <= {PIPELINE_GOAL}: {'met' if ok else 'NOT met'}")
     print("load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()), "(other processes share these cores)")

@@ -12,9 +12,18 @@ its validity mask), in [-1, 1], higher is better.
 Why it is fast (docs/mask-rule.md has the figures): a plane at depth d maps
 the keyframe onto a frame by a homography, so ``cv2.warpPerspective`` (SIMD,
 no coordinate maps in memory) warps each plane; the keyframe's SSIM terms
-are computed once; and the image is processed in strips of rows, so that the
-ten-odd passes of SSIM arithmetic per plane run on data that stays in the
-CPU cache instead of streaming megabytes through memory per pass.
+are computed once; the image is processed in strips of rows, all planes of
+one strip before the next, so that the twenty-odd passes of SSIM arithmetic
+per plane run on data that stays in the CPU cache instead of streaming
+megabytes through memory per pass; every pass writes over an array it no
+longer needs (fewer arrays, more of them cached); and a strip computes only
+the columns that its pixels seen by the frame need. The strips are
+independent: an executor runs them side by side.
+
+The scores equal the network's ``1 - 2 pe`` to float32 rounding (another
+order of operations: at most 1.5e-5 on the tests' random scenes, which allow
+1e-3) wherever the pixel is valid; the outermost rows and columns of the
+image (never valid) and invalid pixels hold other finite values.
 
 Conventions of the network kept here (docs/design.md): pixel ``u`` of a frame
 is read at ``u * W / (W - 1) - 0.5`` (the official grid normalisation with
@@ -26,7 +35,8 @@ pixel counts for a frame when its warp lands strictly inside
 and it lies ``r`` pixels inside the keyframe. Along the sweep a pixel's
 sample moves on a straight line (the homogeneous point is linear in 1/d), so
 "at every depth" is "at the nearest and the farthest depth" when the point
-stays in front of the frame's camera.
+stays in front of the frame's camera (which is also required here; the
+network does not test it).
 """
 
 from __future__ import annotations
@@ -44,7 +54,7 @@ C1 = 0.01**2  # SSIM constants (images in [0, 1])
 C2 = 0.03**2
 WINDOW = 9  # 3 x 3 SSIM window: sums S = 9 mean
 CHANNEL_WEIGHTS = (5 / 32, 16 / 32, 11 / 32)  # R, G, B (the network's)
-STRIP_ROWS = 32  # rows per strip: a strip's ~20 float32 planes fit a 2 MiB L2 cache at 512 columns
+STRIP_ROWS = 32  # rows per strip: a strip's ~30 float32 planes (~2 MiB at 512 columns) stay near a 2 MiB L2 cache
 UINT8_SCALE = np.float32(1 / 255)
 _ONES3 = np.ones(3, np.float32)
 _THIRDS = np.full(3, 1 / 3, np.float32)
