@@ -7,6 +7,8 @@ from typing import Sequence
 
 from datagen.masks import outputs
 from datagen.masks.evaluation import evaluate_masks
+from datagen.report.contents import save_evaluation
+from datagen.report.html_page import write_report
 
 # Figures are printed for instance-frames of at least this many pixels (as the
 # acceptance test, docs/mask-rule.md) and for every size.
@@ -53,13 +55,16 @@ def run_step(step: int, dataset: Path, out: Path, config: Path, overrides: Seque
     o = result.overall
     print(f"    pixels:    precision {f['precision']:.3f}, recall {f['recall']:.3f}, IoU {f['iou']:.3f}")
     print(
-        f"    instances >= {DEMO_MIN_PIXELS} px: moving recall {_fmt(f['instance_recall'])} ({o.moving_found}/{o.moving}), "
+        f"    instances >= {DEMO_MIN_PIXELS} px: "
+        f"moving recall {_fmt(f['instance_recall'])} ({o.moving_found}/{o.moving}), "
         f"parked rejection {_fmt(f['parked_rejection'])} ({o.parked_rejected}/{o.parked})"
     )
     print(
         f"    all sizes:        moving recall {_fmt(f['instance_recall_all'])} ({o.moving_found_all}/{o.moving_all}), "
         f"parked rejection {_fmt(f['parked_rejection_all'])} ({o.parked_rejected_all}/{o.parked_all})"
     )
+    save_evaluation(masks, result.to_json())  # the report shows the figures
+    print(f"    report:   {write_report(masks)} (the run at a glance: open it in a browser)")
     return masks
 
 

@@ -78,7 +78,15 @@ def sweep_frames(
 ) -> SweepScores:
     """Plane-sweep scores of the keyframe against ``frames`` (poses camera-to-world), the cost volume's steps.
 
-    ``executor`` runs the sweep's strips side by side (same result).
+    Args:
+        views: the keyframe (uint8 RGB), its camera-to-world pose and intrinsics (pixels).
+        frames: F images (H, W, 3) uint8 RGB.
+        poses: their F camera-to-world poses (4, 4).
+        cost_volume: the ``cost_volume`` section (steps, range, patch size).
+        executor: runs the sweep's strips side by side (same result); None = in this thread.
+
+    Returns:
+        :class:`SweepScores`: scores (F, D, H, W), higher is better; valid (F, H, W) bool.
     """
     depths = sweep_depths(cost_volume)
     planes = [plane_homographies(views.intrinsics, views.pose, p, depths, views.hw) for p in poses]
@@ -171,8 +179,8 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, sgbm: SGBMConfig, num_di
     """Left-image disparity of a rectified pair with OpenCV's StereoSGBM.
 
     Args:
-        left: (H, W, 3) uint8 RGB of the left camera.
-        right: (H, W, 3) uint8 RGB of the right camera.
+        left: (H, W, 3) uint8 RGB left image.
+        right: (H, W, 3) uint8 RGB right image.
         sgbm: matcher settings.
         num_disparities: search range (multiple of 16), pixels.
 
