@@ -74,6 +74,8 @@ MATCH_OFFSETS = (-1, 0, 1)  # t-1, t, t+1 (times the dilation)
 MATCH_NEIGHBOURS = tuple(o for o in MATCH_OFFSETS if o != 0)  # optional: sequence ends, failed neighbours
 NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of temporal frames
 STAGE_VERSION = "1"
+# 2: the classical backend computes its sweep with OpenCV (datagen/stages/plane_sweep.py): other depths than 1.
+DEPTH_STAGE_VERSION = "2"
 
 
 # ------------------------------------------------------------- neighbours
@@ -388,7 +390,7 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
             compute_depth,
             save_depth,
             load_depth,
-            version=STAGE_VERSION,
+            version=DEPTH_STAGE_VERSION,
             source_files=view_files,
         ),
         StageSpec(
