@@ -133,8 +133,9 @@ def main() -> int:
             cells = " | ".join(f"{a[k][i]:.4f} | {b[k][i]:.4f}" for k in ("temporal", "static") for i in (0, 1))
             print(f"| {name} | {len(frames)} | {cells} | {'yes' if within else 'NO'} |", flush=True)
             print(f"  ({name}: old {(t1 - t0) / len(frames):.2f} s/frame, new {(t2 - t1) / len(frames):.2f} s/frame)")
+        opencv_threads = cv2.getNumThreads()
     print(f"all within the bar (abs_rel +{ABS_REL_SLACK}, coverage -{COVERAGE_SLACK}): {'yes' if ok else 'NO'}")
-    print("OpenCV threads", cv2.getNumThreads(), "; load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()))
+    print("OpenCV threads", opencv_threads, "; load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()))
     return 0
 
 
