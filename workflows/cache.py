@@ -4,6 +4,7 @@ Layout under the run's work directory::
 
     WORK/<sequence>/<stage>/<frame:06d>-<key><suffix>   per-frame results
     WORK/<sequence>/<stage>/sequence-<key><suffix>      per-sequence results
+    WORK/<sequence>/<stage>/<result>.sha256             the result's checksum
     WORK/manifest.json                                  what the last run did, per task
     WORK/.lock                                          held while a run uses WORK
 
@@ -19,6 +20,13 @@ never holds a partial file even when the writer is killed. Hidden ``*.tmp``
 leftovers of killed writers are removed by
 :func:`monorec.files.remove_temp_files` at the start of a run.
 
+Every result has a checksum file beside it (:func:`checksum_path`: the
+SHA-256 of the result's bytes, written before the result is renamed into
+place). A result counts as cached only with its checksum file, and every
+read of a result checks it (:func:`load_verified`): a truncated or damaged
+entry raises :class:`CorruptCacheEntry`, which the engine treats as a
+missing entry and recomputes once (docs/scaling.md).
+
 A *partial* result (computed without an optional input that failed) is
 stored under :func:`partial_path`, a hidden name beside the final one, for
 the tasks of the same run that consume it; the run deletes it at its end.
@@ -27,16 +35,16 @@ the tasks of the same run that consume it; the run deletes it at its end.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any, Iterator, Optional, Sequence
+from typing import Any, Callable, Iterator, Optional, Sequence
 
 from monorec.config import config_hash
-from monorec.files import TEMP_TAG
+from monorec.files import TEMP_TAG, sha256_file, write_bytes_atomic
 from workflows.errors import WorkDirBusy
+from workflows.locks import exclusive_lock
 
 KEY_LENGTH = 16  # hex digits of sha256 kept in file names
 FRAME_DIGITS = 6  # frame ids in file names are zero-padded like KITTI's
@@ -44,6 +52,25 @@ SEQUENCE_RESULT_NAME = "sequence"  # file stem of per-sequence results
 MANIFEST_NAME = "manifest.json"
 LOCK_NAME = ".lock"
 PARTIAL_TAG = ".partial"  # a result computed without a failed optional input
+CHECKSUM_SUFFIX = ".sha256"  # beside every cached result: the hex SHA-256 of its bytes
+SHA256_HEX = 64
+
+
+class CorruptCacheEntry(Exception):
+    """A cached result whose bytes do not match its checksum (truncated, damaged) or that has none.
+
+    Attributes:
+        path: the result file.
+        why: what was wrong.
+    """
+
+    def __init__(self, path: Path, why: str):
+        self.path = Path(path)
+        self.why = why
+        super().__init__(f"{path}: corrupt cache entry ({why})")
+
+    def __reduce__(self):  # travels back from dask workers
+        return (CorruptCacheEntry, (self.path, self.why))
 
 
 def stage_digest(config: Any, sections: Sequence[str]) -> str:
@@ -112,30 +139,86 @@ def partial_path(final: Path) -> Path:
     return final.with_name(f".{final.name}{PARTIAL_TAG}{TEMP_TAG}{final.suffix}")
 
 
+def checksum_path(result: Path) -> Path:
+    """The checksum file of a cached result: ``<result>.sha256``."""
+    result = Path(result)
+    return result.with_name(result.name + CHECKSUM_SUFFIX)
+
+
+def is_cached(result: Path) -> bool:
+    """A result is cached when it and its checksum file exist."""
+    return Path(result).is_file() and checksum_path(result).is_file()
+
+
+def write_checksum(result: Path, digest: str) -> None:
+    """Write the checksum file of ``result`` (atomically)."""
+    write_bytes_atomic(checksum_path(result), (digest + "\n").encode())
+
+
+def read_checksum(result: Path) -> Optional[str]:
+    """The recorded checksum of ``result``; None when there is no valid checksum file."""
+    try:
+        text = checksum_path(result).read_text(errors="replace").strip()
+    except OSError:
+        return None
+    return text if len(text) == SHA256_HEX and all(c in "0123456789abcdef" for c in text) else None
+
+
+def verify_entry(path: Path, expected: Optional[str] = None) -> None:
+    """Check a result's bytes against its checksum.
+
+    Args:
+        path: the result file.
+        expected: the checksum to compare with; None reads the checksum file.
+
+    Raises:
+        CorruptCacheEntry: the file is missing, has no checksum, or its bytes differ.
+    """
+    path = Path(path)
+    expected = expected or read_checksum(path)
+    if expected is None:
+        raise CorruptCacheEntry(path, f"no valid checksum file {checksum_path(path).name}")
+    try:
+        actual = sha256_file(path)
+    except FileNotFoundError:
+        raise CorruptCacheEntry(path, "the file is gone") from None
+    if actual != expected:
+        raise CorruptCacheEntry(path, f"checksum mismatch: {actual[:12]}... on disk, {expected[:12]}... recorded")
+
+
+def load_verified(path: Path, load: Callable[[Path], Any], expected: Optional[str] = None) -> Any:
+    """``load(path)`` after :func:`verify_entry`; a loader that fails on verified bytes is a bug, not corruption."""
+    verify_entry(path, expected)
+    return load(path)
+
+
+def remove_entry(result: Path) -> None:
+    """Delete a cached result and its checksum file (a corrupt entry, before it is recomputed)."""
+    for path in (Path(result), checksum_path(result)):
+        path.unlink(missing_ok=True)
+
+
 @contextlib.contextmanager
 def work_dir_lock(work_dir: Path) -> Iterator[Path]:
-    """Hold an exclusive lock on ``work_dir`` for one run.
+    """Hold an exclusive lock on ``work_dir`` for one run (``WORK/.lock``, :func:`workflows.locks.exclusive_lock`).
 
     The kernel releases it when the process dies, so a killed run never
     leaves a stale lock.
 
     Raises:
-        WorkDirBusy: another live run holds it.
+        WorkDirBusy: another live run holds it (the message names the holder).
     """
     work_dir = Path(work_dir)
-    work_dir.mkdir(parents=True, exist_ok=True)
     path = work_dir / LOCK_NAME
-    with open(path, "a+") as handle:
-        try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise WorkDirBusy(
-                f"{work_dir} is in use by another running command (it holds {path}); wait for it or use another folder"
-            ) from None
-        try:
-            yield path
-        finally:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+    def busy(holder: str) -> WorkDirBusy:
+        return WorkDirBusy(
+            f"{work_dir} is in use by another running command ({holder}; it holds {path}); "
+            "wait for it or use another folder"
+        )
+
+    with exclusive_lock(path, busy) as held:
+        yield held
 
 
 def read_manifest(work_dir: Path) -> dict:

@@ -7,21 +7,21 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence, TextIO
+from typing import Callable, Iterable, Optional, Sequence, TextIO
 
 from monorec.files import remove_temp_files
-from workflows.cache import work_dir_lock
+from workflows.cache import partial_path, remove_entry, work_dir_lock
 from workflows.cluster import ClusterOptions, connect
 from workflows.context import RunContext
 from workflows.errors import RunOptionsError
 from workflows.fingerprint import files_fingerprint
-from workflows.graph import TaskGraph, build_graph, downstream_of
+from workflows.graph import CachedCheck, Task, TaskGraph, TaskId, build_graph, downstream_of
 from workflows.graph_runners import run_in_process, run_on_dask
 from workflows.plan import RunPlan
 from workflows.progress import RunProgress, format_summary
 from workflows.report import REPORT_NAME, RunReport, run_status, stage_stats, write_manifest
 from workflows.stage import StageSpec
-from workflows.status import CACHED, PENDING, SKIPPED
+from workflows.status import CACHED, CANCELLED, PENDING, SKIPPED
 from workflows.task_runner import Outcome
 
 DEFAULT_WORK_DIR = ".work"  # under the output folder, when workflow.work_dir is null
@@ -48,6 +48,41 @@ class RunOptions:
     progress: bool = True
 
 
+@dataclass(frozen=True)
+class RunHooks:
+    """What a command does around a run, in its process and inside the work-directory lock.
+
+    None of these travel to workers.
+
+    Attributes:
+        check_cached: ``check_cached(task_id, load) -> reason or None``, asked
+            for every task found in the cache while the graph is built
+            (:data:`workflows.graph.CachedCheck`); a reason runs the task
+            again, e.g. because the files it wrote outside the cache are
+            missing or differ. ``load()`` gives the cached result.
+        prepare: ``prepare(graph)`` after a graph is built and before any of
+            its tasks runs (once per round, see :func:`run_stages`).
+        finish: ``finish(report)`` once every task has ended, after the
+            report and the manifest are written and while partial results
+            are still readable at their outcomes' paths.
+    """
+
+    check_cached: Optional[CachedCheck] = None
+    prepare: Optional[Callable[[TaskGraph], None]] = None
+    finish: Optional[Callable[[RunReport], None]] = None
+
+
+def check_options(specs: Sequence[StageSpec], options: RunOptions) -> None:
+    """Refuse options that do not fit the stages, before anything is written.
+
+    Raises:
+        workflows.errors.RunOptionsError: negative retries, an unknown ``--force`` stage.
+    """
+    if options.retries < 0:
+        raise RunOptionsError(f"retries must be >= 0, got {options.retries}")
+    downstream_of(specs, options.force)
+
+
 def run_stages(
     specs: Sequence[StageSpec],
     plan: RunPlan,
@@ -55,6 +90,7 @@ def run_stages(
     cluster: ClusterOptions = ClusterOptions(),
     options: RunOptions = RunOptions(),
     stream: Optional[TextIO] = None,
+    hooks: RunHooks = RunHooks(),
 ) -> RunReport:
     """Run ``specs`` over ``plan``: cached, resumable, on the cluster ``cluster`` describes.
 
@@ -62,11 +98,17 @@ def run_stages(
     default); writes ``run-report.json`` and the cache manifest. The caller
     turns ``report.exit_code`` into the process exit status.
 
+    A task that finds one of its inputs corrupt (its bytes do not match its
+    checksum) fails without retries; once the graph has run, those entries
+    are deleted and a second round recomputes them and what failed or was
+    partial because of them, once. The report lists them (``repaired``).
+
     Raises:
         workflows.errors.RunOptionsError: an unknown ``--force`` stage, negative retries.
         workflows.errors.WorkDirBusy: another run is using the work directory.
         workflows.errors.ClusterError: bad cluster options or no scheduler.
         ValueError: inconsistent specs or config sections (a bug in the caller).
+        OSError: the report, the manifest or a hook could not write (e.g. a full disk).
         KeyboardInterrupt: after writing a report with status ``interrupted``.
 
     The first three derive from :class:`workflows.errors.WorkflowError`.
@@ -75,67 +117,161 @@ def run_stages(
     out_dir = Path(context.out_dir)
     work_dir = Path(options.work_dir) if options.work_dir is not None else out_dir / DEFAULT_WORK_DIR
     report_path = Path(options.report_path) if options.report_path is not None else out_dir / REPORT_NAME
-    if options.retries < 0:
-        raise RunOptionsError(f"retries must be >= 0, got {options.retries}")
-    downstream_of(specs, options.force)  # an unknown --force stage fails before anything is written
+    check_options(specs, options)  # before anything is written
     specs_by_name = {s.name: s for s in specs}
+    sources = functools.partial(_sources, context)
     with work_dir_lock(work_dir):
         started = time.time()
         removed = remove_temp_files(work_dir, out_dir)
         graph = build_graph(
-            specs,
-            plan,
-            context.config,
-            context.dataset_id,
-            work_dir,
-            options.force,
-            functools.partial(_sources, context),
+            specs, plan, context.config, context.dataset_id, work_dir, options.force, sources, hooks.check_cached
         )
         _say(stream, _graph_line(graph, work_dir, removed))
+        if hooks.prepare is not None:
+            hooks.prepare(graph)
         outcomes: dict = {}
+        rounds = _Rounds(graph)
         interrupted = False
         # Nothing to compute (a finished run, re-run): no cluster to start.
         where = cluster if sum(graph.counts(PENDING).values()) else ClusterOptions(workers=0)
-        with connect(where) as conn:
-            _say(stream, f"running on {conn.description}" + (f"; dashboard {conn.dashboard}" if conn.dashboard else ""))
-            setup_s = time.time() - started
-            progress = RunProgress(graph.counts(), stream, enabled=options.progress)
-            with progress:
-
-                def on_outcome(outcome: Outcome) -> None:
-                    outcomes[outcome.id] = outcome
-                    progress.update(outcome)
-
+        try:
+            with connect(where) as conn:
+                _say(
+                    stream,
+                    f"running on {conn.description}" + (f"; dashboard {conn.dashboard}" if conn.dashboard else ""),
+                )
+                setup_s = time.time() - started
                 try:
-                    if conn.client is None:
-                        run_in_process(graph, context, specs_by_name, options.retries, options.fail_fast, on_outcome)
-                    else:
-                        run_on_dask(
-                            conn.client, graph, context, specs_by_name, options.retries, options.fail_fast, on_outcome
+                    _run_graph(conn, graph, context, specs_by_name, options, stream, outcomes)
+                    corrupt = _corrupt_entries(graph, outcomes)
+                    if corrupt and not any(o.status == CANCELLED for o in outcomes.values()):
+                        # Second round, once: the corrupt entries are gone, so their tasks are pending.
+                        _say(stream, _repair_line(corrupt))
+                        for path, _ in corrupt.values():
+                            remove_entry(Path(path))
+                        done_ok = {t for t, o in outcomes.items() if o.ok and not o.partial}
+                        again = build_graph(
+                            specs,
+                            plan,
+                            context.config,
+                            context.dataset_id,
+                            work_dir,
+                            (),
+                            sources,
+                            _skip_done(done_ok, hooks.check_cached),
                         )
+                        if hooks.prepare is not None:
+                            hooks.prepare(again)
+                        rounds.add(again, {tid: why for tid, (_, why) in corrupt.items()})
+                        _run_graph(conn, again, context, specs_by_name, options, stream, outcomes)
                 except KeyboardInterrupt:
                     interrupted = True
-            finished = time.time()  # before the cluster shuts down
-        done = [outcomes[t.id] for t in graph if t.id in outcomes]
-        report = RunReport(
-            status=run_status(done, interrupted),
-            stages=stage_stats(graph.stage_order, done, graph.counts()),
-            outcomes=done,
-            cluster=conn.description,
-            dashboard=conn.dashboard,
-            started=started,
-            finished=finished,
-            frames=plan.frame_count,
-            removed_temp_files=removed,
-            setup_s=setup_s,
-        )
-        write_manifest(work_dir, {t.id: t.key for t in graph}, done, started)
-        report.write(report_path)
-        _remove_partial_results(done)
+                finished = time.time()  # before the cluster shuts down
+            done = [outcomes[t] for t in rounds.tasks if t in outcomes]
+            report = RunReport(
+                status=run_status(done, interrupted),
+                stages=stage_stats(graph.stage_order, done, rounds.counts()),
+                outcomes=done,
+                cluster=conn.description,
+                dashboard=conn.dashboard,
+                started=started,
+                finished=finished,
+                frames=plan.frame_count,
+                removed_temp_files=removed,
+                setup_s=setup_s,
+                rerun=_listed(graph.rerun),
+                repaired=_listed(rounds.repaired),
+            )
+            write_manifest(work_dir, rounds.keys(), done, started)
+            report.write(report_path)
+            if hooks.finish is not None and not interrupted:
+                hooks.finish(report)
+        finally:
+            _remove_partial_results(outcomes.values())
     _say(stream, format_summary(report, str(report_path)))
     if interrupted:
         raise KeyboardInterrupt
     return report
+
+
+class _Rounds:
+    """The tasks of one or two rounds of a run, in order, and what the repair round mended."""
+
+    def __init__(self, graph: TaskGraph):
+        self.graph = graph
+        self.tasks: dict[TaskId, Task] = dict(graph.tasks)
+        self.repaired: dict[TaskId, str] = dict(graph.repaired)
+
+    def add(self, graph: TaskGraph, repaired: dict[TaskId, str]) -> None:
+        for tid, task in graph.tasks.items():
+            self.tasks[tid] = task
+        self.repaired.update(repaired)
+
+    def counts(self) -> dict[str, int]:
+        out = {name: 0 for name in self.graph.stage_order}
+        for tid in self.tasks:
+            out[tid.stage] += 1
+        return out
+
+    def keys(self) -> dict[TaskId, str]:
+        return {tid: t.key for tid, t in self.tasks.items()}
+
+
+def _run_graph(
+    conn, graph: TaskGraph, context: RunContext, specs: dict, options: RunOptions, stream: TextIO, outcomes: dict
+) -> None:
+    """Run one round, recording outcomes in ``outcomes`` as they come (kept on an interrupt).
+
+    In a repair round a task the first round ran keeps its first outcome
+    unless it ran again (the second round finds its result cached).
+    """
+    progress = RunProgress(graph.counts(), stream, enabled=options.progress)
+    with progress:
+
+        def on_outcome(outcome: Outcome) -> None:
+            first = outcomes.get(outcome.id)
+            if not (outcome.status == CACHED and first is not None and first.ok):
+                outcomes[outcome.id] = outcome
+            progress.update(outcome)
+
+        if conn.client is None:
+            run_in_process(graph, context, specs, options.retries, options.fail_fast, on_outcome)
+        else:
+            run_on_dask(conn.client, graph, context, specs, options.retries, options.fail_fast, on_outcome)
+
+
+def _corrupt_entries(graph: TaskGraph, outcomes: dict) -> dict[TaskId, tuple[str, str]]:
+    """Producer task -> (its corrupt file, what was wrong), from the failures that named one."""
+    by_path = {str(t.path): tid for tid, t in graph.tasks.items()}
+    by_path.update({str(partial_path(t.path)): tid for tid, t in graph.tasks.items()})
+    found: dict[TaskId, tuple[str, str]] = {}
+    for o in outcomes.values():
+        for path in o.corrupt:
+            tid = by_path.get(path)
+            if tid is not None and tid not in found:
+                found[tid] = (path, o.error.message if o.error else "corrupt")
+    return found
+
+
+def _skip_done(done: set, check: Optional[CachedCheck]) -> CachedCheck:
+    """The repair round's check: results this run already made or confirmed are current."""
+
+    def checked(tid: TaskId, load) -> Optional[str]:
+        if tid in done or check is None:
+            return None
+        return check(tid, load)
+
+    return checked
+
+
+def _listed(items: dict[TaskId, str]) -> list[dict]:
+    return [{"sequence": t.sequence, "frame": t.frame, "stage": t.stage, "reason": why} for t, why in items.items()]
+
+
+def _repair_line(corrupt: dict) -> str:
+    names = "; ".join(f"{tid.label}: {why}" for tid, (_, why) in list(corrupt.items())[:3])
+    more = f" and {len(corrupt) - 3} more" if len(corrupt) > 3 else ""
+    return f"recomputing {len(corrupt)} corrupt cache entr{'y' if len(corrupt) == 1 else 'ies'} ({names}{more})"
 
 
 def _sources(context: RunContext, spec: StageSpec, sequence: str, frame: int) -> str:
@@ -143,7 +279,7 @@ def _sources(context: RunContext, spec: StageSpec, sequence: str, frame: int) ->
     return files_fingerprint(spec.source_files(context, sequence, frame))
 
 
-def _remove_partial_results(outcomes: Sequence[Outcome]) -> None:
+def _remove_partial_results(outcomes: Iterable[Outcome]) -> None:
     """Partial results served this run's consumers; they must never look cached."""
     for o in outcomes:
         if o.partial and o.path:

@@ -12,10 +12,13 @@ into :class:`Task` objects in dependency order. It
 * computes every task's cache key, chained through its inputs' keys and,
   for frame stages that declare ``source_files``, the fingerprint of those
   files (``sources``);
-* marks tasks whose result is already in the cache (unless forced), and
+* marks tasks whose result is already in the cache (unless forced; a result
+  counts only with its checksum file), asks the caller's ``check`` whether
+  each cached result is still current (e.g. whether the files it wrote
+  outside the cache are intact: a reason makes the task run again), and
   keeps only what the run needs: the tasks of the final stages (those no
-  other stage consumes) and, recursively, the inputs of any task that must
-  be computed. A cached task stays in the graph (its dependents read its
+  other stage consumes), the cached tasks ``check`` sends to run again, and,
+  recursively, the inputs of any task that must be computed. A cached task stays in the graph (its dependents read its
   file), and so does every skipped task of a planned frame (for the report).
 
 Executors (:mod:`workflows.graph_runners`) run the graph on dask or in-process.
@@ -27,13 +30,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
-from workflows.cache import result_path, stage_digest, task_key
+from workflows.cache import (
+    CorruptCacheEntry,
+    is_cached,
+    load_verified,
+    remove_entry,
+    result_path,
+    stage_digest,
+    task_key,
+)
 from workflows.errors import RunOptionsError
 from workflows.plan import RunPlan
 from workflows.stage import SEQUENCE_SCOPE, StageSpec
 from workflows.status import CACHED, PENDING, SKIPPED
 
 SourcesFingerprint = Callable[[StageSpec, str, int], str]  # (spec, sequence, frame) -> digest
+# (task id, load) -> None when the cached result is current, else why it must run again.
+# ``load()`` returns the cached result, checksum verified.
+CachedCheck = Callable[["TaskId", Callable[[], Any]], Optional[str]]
 
 
 @dataclass(frozen=True, order=True)
@@ -89,10 +103,21 @@ class Task:
 
 @dataclass
 class TaskGraph:
-    """Tasks in dependency order (every task after all its deps)."""
+    """Tasks in dependency order (every task after all its deps).
+
+    Attributes:
+        tasks: id -> task.
+        stage_order: stage names, inputs first.
+        rerun: cached tasks that run again because the ``check`` of
+            :func:`build_graph` gave a reason, with it.
+        repaired: cached results found corrupt while building (deleted, to
+            be recomputed), with what was wrong.
+    """
 
     tasks: dict[TaskId, Task] = field(default_factory=dict)
     stage_order: tuple[str, ...] = ()
+    rerun: dict[TaskId, str] = field(default_factory=dict)
+    repaired: dict[TaskId, str] = field(default_factory=dict)
 
     def __iter__(self):
         return iter(self.tasks.values())
@@ -178,6 +203,7 @@ class _Builder:
         work_dir: Path,
         forced: set[str],
         sources: Optional[SourcesFingerprint],
+        check: Optional[CachedCheck] = None,
     ):
         self.specs = {s.name: s for s in specs}
         self.plan = plan
@@ -185,8 +211,11 @@ class _Builder:
         self.work_dir = Path(work_dir)
         self.forced = forced
         self.sources = sources
+        self.check = check
         self.digests = {s.name: stage_digest(config, s.config_sections) for s in specs}
         self.tasks: dict[TaskId, Task] = {}
+        self.rerun: dict[TaskId, str] = {}
+        self.repaired: dict[TaskId, str] = {}
 
     def frame_task(self, stage: str, sequence: str, available: frozenset, frame: int) -> Task:
         tid = TaskId(stage, sequence, frame)
@@ -235,13 +264,30 @@ class _Builder:
         force = spec.name in self.forced
         if reason is not None:
             state = SKIPPED
-        elif not force and path.is_file():
+        elif not force and is_cached(path):
             state = CACHED
+            why = self._check(tid, spec, path)
+            if why is not None:
+                state, force = PENDING, True  # force: the worker must not take the cached file either
         else:
             state = PENDING
         task = Task(tid, key, path, tuple(deps), state, force, reason)
         self.tasks[tid] = task
         return task
+
+    def _check(self, tid: TaskId, spec: StageSpec, path: Path) -> Optional[str]:
+        """Why a cached result must be computed again (None: it is current)."""
+        if self.check is None:
+            return None
+        try:
+            why = self.check(tid, lambda: load_verified(path, spec.load))
+        except CorruptCacheEntry as exc:
+            remove_entry(path)
+            self.repaired[tid] = exc.why
+            return exc.why
+        if why is not None:
+            self.rerun[tid] = why
+        return why
 
 
 def build_graph(
@@ -252,6 +298,7 @@ def build_graph(
     work_dir: Path,
     force: Iterable[str] = (),
     sources: Optional[SourcesFingerprint] = None,
+    check: Optional[CachedCheck] = None,
 ) -> TaskGraph:
     """Build the graph of a run.
 
@@ -266,6 +313,10 @@ def build_graph(
             of the files a frame task of a stage with ``source_files`` reads
             (:func:`workflows.engine.run_stages` hashes their size and mtime);
             None leaves the files out of the keys.
+        check: ``check(task_id, load) -> reason or None`` for every task
+            found in the cache (see :data:`CachedCheck`); a reason runs the
+            task again (listed in ``TaskGraph.rerun``). A corrupt entry met
+            by ``load`` is deleted and recomputed (``TaskGraph.repaired``).
 
     Raises:
         ValueError: inconsistent specs, unknown forced stages, or config
@@ -273,7 +324,7 @@ def build_graph(
     """
     order = stage_order(specs)
     forced = downstream_of(specs, force)
-    builder = _Builder(specs, plan, config, dataset_id, work_dir, forced, sources)
+    builder = _Builder(specs, plan, config, dataset_id, work_dir, forced, sources, check)
     by_name = {s.name: s for s in specs}
     for seq in plan.sequences:
         available = frozenset(seq.available)
@@ -289,10 +340,17 @@ def build_graph(
     consumed = {inp.stage for s in specs for inp in s.inputs}
     # Final stages of planned frames are what the run is for; skipped tasks of
     # planned frames stay too, so that the report says why they were skipped.
+    # So do the cached tasks the check sends to run again: what they wrote outside the cache is needed.
+    again = builder.rerun.keys() | builder.repaired.keys()
     targets = [
-        t for t in builder.tasks.values() if _is_planned(t, plan) and (t.id.stage not in consumed or t.state == SKIPPED)
+        t
+        for t in builder.tasks.values()
+        if _is_planned(t, plan) and (t.id.stage not in consumed or t.state == SKIPPED or t.id in again)
     ]
-    return _needed(builder.tasks, targets, order)
+    graph = _needed(builder.tasks, targets, order)
+    graph.rerun = {t: why for t, why in builder.rerun.items() if t in graph.tasks}
+    graph.repaired = {t: why for t, why in builder.repaired.items() if t in graph.tasks}
+    return graph
 
 
 def _is_planned(task: Task, plan: RunPlan) -> bool:

@@ -68,7 +68,7 @@ def run_in_process(
         outcome = execute_task(context, TaskCall.of(task), specs, retries, *deps)
         outcomes[task.id] = outcome
         on_outcome(outcome)
-        if fail_fast and outcome.status == FAILED:
+        if fail_fast and outcome.status == FAILED and not outcome.corrupt:
             _cancel_rest(graph, outcomes, on_outcome, f"--fail-fast after {outcome.id.label} failed")
             break
     return outcomes
@@ -121,7 +121,7 @@ def run_on_dask(
                 continue
             outcomes[tid] = outcome
             on_outcome(outcome)
-            if fail_fast and outcome.status == FAILED:
+            if fail_fast and outcome.status == FAILED and not outcome.corrupt:
                 client.cancel([f for t, f in futures.items() if t not in outcomes])
                 _cancel_rest(graph, outcomes, on_outcome, f"--fail-fast after {outcome.id.label} failed")
                 stopped = True

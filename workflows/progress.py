@@ -21,6 +21,7 @@ from workflows.task_runner import Outcome
 
 TTY_REFRESH_S = 0.5  # redraw period of the live bars
 FAILURES_LISTED = 10  # failures named in the summary; the report has them all
+REASONS_LISTED = 3  # reruns and repairs named in the summary; the report has them all
 
 
 class _StageCount:
@@ -157,7 +158,25 @@ def format_summary(report: RunReport, report_path: Optional[str] = None) -> str:
         lines.append(
             f"{partial} task(s) ran without a failed input (partial results, not cached: the next run redoes them)"
         )
+    if report.rerun:
+        lines.append(f"{len(report.rerun)} cached task(s) ran again: " + _reasons(report.rerun))
+    if report.repaired:
+        lines.append(
+            f"{len(report.repaired)} corrupt cache entr{'y' if len(report.repaired) == 1 else 'ies'} "
+            "deleted and recomputed: " + _reasons(report.repaired)
+        )
     cancelled = len(report.with_status("cancelled"))
     if cancelled:
         lines.append(f"{cancelled} task(s) not run (the run stopped early)")
     return "\n".join(lines)
+
+
+def _reasons(items: list[dict]) -> str:
+    """``depth of sequence 00, frame 3 (why); ...`` for the first few items."""
+    text = "; ".join(
+        f"{i['stage']} of sequence {i['sequence']}, "
+        + ("all frames" if i["frame"] is None else f"frame {i['frame']}")
+        + f" ({i['reason']})"
+        for i in items[:REASONS_LISTED]
+    )
+    return text + (f"; ... and {len(items) - REASONS_LISTED} more" if len(items) > REASONS_LISTED else "")

@@ -81,6 +81,11 @@ class RunReport:
         setup_s: seconds before the first task was handed out (graph, cluster start).
         frames: frames planned.
         removed_temp_files: leftovers of killed writers removed at start.
+        rerun: cached tasks run again because the command's check found
+            what they wrote outside the cache missing or different
+            (``{sequence, frame, stage, reason}``).
+        repaired: corrupt cache entries (bytes not matching their checksum)
+            that were deleted and recomputed (``{sequence, frame, stage, reason}``).
     """
 
     status: str
@@ -93,6 +98,8 @@ class RunReport:
     frames: int = 0
     removed_temp_files: int = 0
     setup_s: float = 0.0
+    rerun: list[dict] = field(default_factory=list)
+    repaired: list[dict] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
@@ -151,6 +158,8 @@ class RunReport:
                 if o.partial
             ],
             "cancelled": len(self.with_status(CANCELLED)),
+            "rerun": list(self.rerun),
+            "repaired": list(self.repaired),
         }
 
     def write(self, path: Path) -> Path:

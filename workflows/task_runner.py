@@ -11,6 +11,13 @@ the same error.) Lost workers are dask's business: it reschedules their tasks.
 Results travel between tasks through the cache files, never through dask's
 memory: a task's outcome is a few hundred bytes, workers hold no stage
 results between tasks, and a lost worker loses nothing that was finished.
+
+Every result is saved with its checksum (:func:`workflows.cache.write_checksum`,
+before the rename into place) and every input is checked against it when a
+task reads it (:func:`workflows.cache.load_verified`). A corrupt input fails
+the task at once, without retries, with :attr:`Outcome.corrupt` naming the
+file: the engine then deletes the entry and recomputes it
+(:func:`workflows.engine.run_stages`).
 """
 
 from __future__ import annotations
@@ -23,8 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Optional
 
-from monorec.files import atomic_path
-from workflows.cache import partial_path
+from monorec.files import atomic_path, sha256_file
+from workflows.cache import CorruptCacheEntry, is_cached, load_verified, partial_path, read_checksum, write_checksum
 from workflows.graph import Dep, Task, TaskId
 from workflows.stage import SEQUENCE_SCOPE, StageSpec
 from workflows.status import CACHED, COMPUTED, FAILED, OK_STATES, SKIPPED
@@ -61,6 +68,10 @@ class Outcome:
             skipped, or with an input that was itself partial. Its result
             is at ``path`` (:func:`workflows.cache.partial_path`) for the
             rest of this run only; it is not cached, so a later run redoes it.
+        checksum: SHA-256 of the result file, when the task saved or found it
+            (consumers check their inputs against it); None for results
+            known at build time (their checksum file is read instead).
+        corrupt: for a failure caused by corrupt inputs, the cache files at fault.
     """
 
     id: TaskId
@@ -73,6 +84,8 @@ class Outcome:
     error: Optional[ErrorInfo] = None
     reason: Optional[str] = None
     partial: bool = False
+    checksum: Optional[str] = None
+    corrupt: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -98,15 +111,19 @@ class TaskCall:
 
 
 class LazyInputs(Mapping):
-    """``(stage, frame) -> result``, loaded from the cache when first read.
+    """``(stage, frame) -> result``, loaded from the cache when first read, checksum checked.
 
     Per-frame stages keep what they read (an input is loaded once); a
     per-sequence stage does not, so iterating over all frames of a long
-    sequence holds one frame's input at a time.
+    sequence holds one frame's input at a time. A file whose bytes do not
+    match its checksum raises :class:`~workflows.cache.CorruptCacheEntry`.
     """
 
     def __init__(
-        self, paths: Mapping[tuple[str, Optional[int]], Path], loaders: Mapping[str, Callable[[Path], Any]], keep: bool
+        self,
+        paths: Mapping[tuple[str, Optional[int]], tuple[Path, Optional[str]]],
+        loaders: Mapping[str, Callable[[Path], Any]],
+        keep: bool,
     ):
         self._paths = dict(paths)
         self._loaders = loaders
@@ -116,7 +133,8 @@ class LazyInputs(Mapping):
     def __getitem__(self, key: tuple[str, Optional[int]]) -> Any:
         if key in self._loaded:
             return self._loaded[key]
-        value = self._loaders[key[0]](self._paths[key])
+        path, checksum = self._paths[key]
+        value = load_verified(path, self._loaders[key[0]], checksum)
         if self._keep:
             self._loaded[key] = value
         return value
@@ -126,6 +144,9 @@ class LazyInputs(Mapping):
 
     def __len__(self) -> int:
         return len(self._paths)
+
+
+_NOT_COMPUTED = object()
 
 
 def worker_name() -> str:
@@ -144,11 +165,11 @@ def execute_task(context: Any, call: TaskCall, specs: Mapping[str, StageSpec], r
     """
     start = time.time()
     here = worker_name()
-    paths: dict[tuple[str, Optional[int]], Path] = {}
+    paths: dict[tuple[str, Optional[int]], tuple[Path, Optional[str]]] = {}
     partial = False
     for dep, outcome in zip(call.deps, deps, strict=True):
         if outcome.ok and outcome.path is not None:
-            paths[(dep.id.stage, dep.id.frame)] = Path(outcome.path)
+            paths[(dep.id.stage, dep.id.frame)] = (Path(outcome.path), outcome.checksum)
             partial = partial or outcome.partial
         elif dep.required:
             why = f"{dep.id.label} {outcome.status}"
@@ -156,20 +177,48 @@ def execute_task(context: Any, call: TaskCall, specs: Mapping[str, StageSpec], r
         else:
             partial = True  # an optional input failed or was skipped: go on without it
     final = Path(call.path)
-    if not call.force and final.is_file():
+    if not call.force and is_cached(final):
         # A rescheduled task (its worker died after saving) or a concurrent
         # run. Only complete results are saved there, so it beats a partial one.
-        return Outcome(call.id, CACHED, str(final), start, time.time(), worker=here)
+        return Outcome(call.id, CACHED, str(final), start, time.time(), worker=here, checksum=read_checksum(final))
     spec = specs[call.id.stage]
     inputs = LazyInputs(paths, {name: s.load for name, s in specs.items()}, keep=spec.scope != SEQUENCE_SCOPE)
     target = partial_path(final) if partial else final
     error: Optional[ErrorInfo] = None
+    result: Any = _NOT_COMPUTED
     for attempt in range(1, retries + 2):
         try:
-            result = spec.compute(context, call.id.sequence, call.id.frame, inputs)
-            with atomic_path(target, spec.suffix) as tmp:
-                spec.save(result, tmp)
-            return Outcome(call.id, COMPUTED, str(target), start, time.time(), attempt, here, partial=partial)
+            if result is _NOT_COMPUTED:  # a failed save (a full disk) is retried without recomputing
+                result = spec.compute(context, call.id.sequence, call.id.frame, inputs)
+            digest = save_result(spec, result, target, checksum_file=not partial)
+            return Outcome(
+                call.id, COMPUTED, str(target), start, time.time(), attempt, here, partial=partial, checksum=digest
+            )
+        except CorruptCacheEntry as exc:  # an input is damaged: retrying cannot help, recomputing it can
+            error = ErrorInfo.from_exception(exc)
+            return Outcome(call.id, FAILED, None, start, time.time(), attempt, here, error, corrupt=(str(exc.path),))
         except Exception as exc:  # a stage's error is data for the report, not a crash
             error = ErrorInfo.from_exception(exc)
     return Outcome(call.id, FAILED, None, start, time.time(), retries + 1, here, error)
+
+
+def save_result(spec: StageSpec, result: Any, target: Path, checksum_file: bool = True) -> str:
+    """Save ``result`` at ``target`` atomically and return its SHA-256.
+
+    The checksum file is written before the result is renamed into place, so
+    a result never stands without it; a checksum file without its result
+    (the writer died in between) is overwritten by the next save.
+    Partial results (``checksum_file`` False) get none: their consumers check
+    them against the digest their outcome carries.
+    """
+    try:
+        with atomic_path(target, spec.suffix) as tmp:
+            spec.save(result, tmp)
+            digest = sha256_file(tmp)
+            if checksum_file:
+                write_checksum(target, digest)
+    except OSError as exc:
+        if exc.filename is None:  # e.g. ENOSPC from inside a library's write: name the file
+            raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from exc
+        raise
+    return digest

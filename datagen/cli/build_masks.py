@@ -1,38 +1,48 @@
 """``datagen build-masks``: auxiliary moving-object masks in the official MonoRec layout.
 
-Validates everything first (config, dataset metadata, stereo, instance PNGs,
-weights, depth checkpoint: exit code 2, nothing written), then runs the five
-stages of :mod:`datagen.masks.pipeline` through :func:`workflows.run_stages`
-(cached and resumable; ``--workers 0`` in this process, otherwise dask), and
-writes ``OUT/summary.json``. A frame whose stage raises is reported with
-frame, stage and error, the other frames complete, and the exit code is 1.
+Validates everything first (sequence names, config, dataset metadata,
+stereo, instance PNGs, weights, depth checkpoint: exit code 2, nothing
+written), then holds OUT's lock (:mod:`datagen.masks.out_lock`) and runs the
+six stages of :mod:`datagen.masks.pipeline` through :func:`workflows.run_stages`
+(cached and resumable; ``--workers 0`` in this process, otherwise dask).
+OUT is checked against its record (``OUT/record.json``,
+:mod:`datagen.masks.output_book`): outputs that are missing, damaged, of
+another config or of a failed run are rewritten. A frame whose stage raises
+is reported with frame, stage and error, the other frames complete, and the
+exit code is 1; so is an OS error while writing (a full disk), with the
+path and errno.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from datagen.cli.common import CommandError, add_config_options, add_dataset_options, config_from_args
+from datagen.cli.common import EXIT_FAILED, CommandError, add_config_options, add_dataset_options, config_from_args
 from datagen.masks import outputs
 from datagen.masks.checks import check_all
-from datagen.masks.pipeline import STAGES, backends, mask_specs, plan_frames
-from datagen.masks.summary import FrameProblem, RunSummary, write_summary
+from datagen.masks.export import EXPORT_STAGE, OUTPUT_STAGES, backends
+from datagen.masks.out_lock import hold_out_lock
+from datagen.masks.output_book import OutputBook
+from datagen.masks.pipeline import STAGES, mask_specs, plan_frames
+from datagen.masks.record import record_path
+from datagen.masks.summary import FrameProblem, RunSummary
 from datagen.readers import open_sequences
+from datagen.readers.names import check_sequence_name
 from datagen.run_resources import run_context
-from datagen.stages.types import MatchResult
 from monorec.config import config_hash
 from workflows import RunPlan, run_stages
 from workflows.cli_options import add_cluster_options, cluster_from_args, run_options_from_args
+from workflows.engine import RunHooks, check_options
 from workflows.plan import SequencePlan
 from workflows.status import FAILED, SKIPPED
 
 DEVICES = ("auto", "cpu", "cuda")
-NO_MASK = np.zeros((0, 0), bool)  # the summary counts records only
+# Device files a GPU driver provides: without any of them torch cannot see a GPU (no torch import needed).
+GPU_DEVICE_FILES = ("/dev/nvidiactl", "/dev/nvidia0", "/dev/dxg", "/dev/kfd")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -56,6 +66,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--device", choices=DEVICES, default=None, help="where models run (default: the config's runtime.device)"
     )
+    p.add_argument(
+        "--verify",
+        action="store_true",
+        help="compare the SHA-256 of every file in OUT with OUT/record.json, not only sizes (rewrites what differs)",
+    )
     add_cluster_options(p)
     p.set_defaults(func=run)
 
@@ -73,7 +88,15 @@ def parse_frames(text: str) -> tuple[int, int]:
 
 
 def resolve_device(requested: str) -> str:
-    """``auto`` -> ``cuda`` when a GPU is visible, else ``cpu``; ``cuda`` without a GPU is an error."""
+    """``auto`` -> ``cuda`` when a GPU is visible, else ``cpu``; ``cuda`` without a GPU is an error.
+
+    Without any GPU device file torch cannot see a GPU, so ``auto`` resolves
+    to ``cpu`` without importing torch (seconds the command need not spend).
+    """
+    if requested == "auto" and not any(os.path.exists(f) for f in GPU_DEVICE_FILES):
+        return "cpu"
+    if requested == "cpu":
+        return "cpu"
     import torch
 
     if requested == "auto":
@@ -84,6 +107,8 @@ def resolve_device(requested: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    for name in args.sequences:
+        check_sequence_name(name)  # before anything is read or created (DatasetError: exit code 2)
     cfg = config_from_args(args)
     device = resolve_device(args.device or cfg.runtime.device)
     readers = open_sequences(args.dataset, args.sequences, cfg.data)
@@ -97,28 +122,55 @@ def run(args: argparse.Namespace) -> int:
     plan = RunPlan(
         tuple(SequencePlan(r.name, frames[r.name], r.frame_ids) for r in readers), dilation=cfg.data.dilation
     )
-    context = run_context(args.dataset, [r.name for r in readers], cfg, args.out, device)
+    out = Path(args.out)
+    # Workers get absolute paths: they may not share this process's working directory.
+    context = run_context(Path(args.dataset).absolute(), [r.name for r in readers], cfg, out.absolute(), device)
     options = run_options_from_args(args, cfg.workflow.retries, cfg.workflow.work_dir)
+    specs = mask_specs(cfg)
+    check_options(specs, options)  # an unknown --force stage: exit code 2 before OUT is created
     for problem in skipped:
         print(f"skipped: sequence {problem.sequence}, frame {problem.frame_id}: {problem.error}", file=sys.stderr)
     started = time.time()
-    report = run_stages(mask_specs(cfg), plan, context, cluster, options)
-    summary = run_summary(report, plan, skipped, cfg, device, Path(args.out), time.time() - started)
-    write_summary(args.out, summary)
-    print(format_summary(summary, Path(args.out)))
+    done: dict = {}
+    try:
+        with hold_out_lock(out):
+            book = OutputBook(out, config_hash(cfg), verify=args.verify)
+
+            def finish(report) -> None:
+                book.finish(report)
+                done["summary"] = run_summary(report, plan, skipped, cfg, device, book, time.time() - started)
+                book.save_summary(done["summary"])
+
+            hooks = RunHooks(check_cached=book.check, prepare=book.prepare, finish=finish)
+            report = run_stages(specs, plan, context, cluster, options, hooks=hooks)
+    except OSError as exc:
+        print(
+            f"error: {os_error_text(exc)}; nothing partial is left under a final name, rerun when fixed",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    print(format_summary(done["summary"], out, book))
     return report.exit_code
 
 
-def run_summary(report, plan: RunPlan, skipped, cfg, device: str, out: Path, seconds: float) -> RunSummary:
-    """The run summary: frames written, instances by decision, failures, skips, seconds per stage."""
+def os_error_text(exc: OSError) -> str:
+    """``cannot write PATH: [Errno 28] No space left on device`` (path and errno, no traceback)."""
+    where = f" {exc.filename}" if exc.filename else ""
+    code = f"[Errno {exc.errno}] " if exc.errno is not None else ""
+    return f"cannot write{where}: {code}{exc.strerror or exc}"
+
+
+def run_summary(report, plan: RunPlan, skipped, cfg, device: str, book: OutputBook, seconds: float) -> RunSummary:
+    """The run summary: frames written, instances by decision, failures, skips, seconds per stage.
+
+    Frames and instances are counted from the export results of this run
+    (what OUT now holds), not from the files in OUT.
+    """
     summary = RunSummary(skipped=list(skipped))
-    for seq in plan.sequences:
-        for frame_id in seq.frames:
-            path = outputs.aux_json_path(out, seq.name, frame_id)
-            if not path.is_file() or not outputs.mask_path(out, seq.name, frame_id).is_file():
-                continue
-            doc = outputs.read_aux(out, seq.name, frame_id)
-            summary.add_frame(MatchResult(mask=NO_MASK, records=outputs.records_from_aux(doc)))
+    planned = {(seq.name, f) for seq in plan.sequences for f in seq.frames}
+    for (stage, sequence, frame), result in sorted(book.results.items(), key=lambda kv: str(kv[0])):
+        if stage == EXPORT_STAGE and (sequence, frame) in planned:
+            summary.add_counts(result["counts"])
     for o in report.outcomes:
         frame = -1 if o.id.frame is None else o.id.frame
         if o.status == FAILED:
@@ -136,13 +188,17 @@ def run_summary(report, plan: RunPlan, skipped, cfg, device: str, out: Path, sec
         config_hash=config_hash(cfg),
         wall_s=seconds,
         frames_planned=plan.frame_count,
+        outputs_rewritten=sum(r["stage"] in OUTPUT_STAGES for r in report.rerun),
+        outputs_removed=len(book.removed),
+        cache_entries_repaired=len(report.repaired),
     )
     return summary
 
 
-def format_summary(summary: RunSummary, out: Path) -> str:
+def format_summary(summary: RunSummary, out: Path, book: OutputBook) -> str:
     """The lines build-masks prints after the run."""
     d = summary.as_dict()
+    info = d["info"]
     per_frame = d["stage_seconds_per_frame"]
     times = ", ".join(f"{k} {v:.2f}" for k, v in per_frame.items()) or "nothing computed"
     lines = [
@@ -150,7 +206,13 @@ def format_summary(summary: RunSummary, out: Path) -> str:
         f"instances     {d['instances']} seen: {d['accepted']} moving, {d['static']} static, {d['undecided']} undecided",
         f"s per frame   {times}",
         f"summary       {outputs.summary_path(out)}",
+        f"record        {record_path(out)} ({len(book.record.files)} files; {book.check.checked} output tasks checked, "
+        f"{info['outputs_rewritten']} rewritten, {info['outputs_removed']} stale files removed)",
     ]
+    if info["cache_entries_repaired"]:
+        lines.append(
+            f"repaired      {info['cache_entries_repaired']} corrupt cache entries recomputed (run-report.json)"
+        )
     if d["skipped"]:
         lines.append(
             f"skipped       {len(d['skipped'])}: "

@@ -143,7 +143,12 @@ def read_json(path: Path, what: str) -> Any:
 def write_mask(
     out: PathLike, sequence: str, frame_id: int, mask: np.ndarray, target_hw: Optional[tuple[int, int]] = None
 ) -> Path:
-    """Write the aux mask of a frame as an (H, W) bool ``.npy``.
+    """Write the aux mask of a frame as an (H, W) bool ``.npy`` (see :func:`mask_bytes`)."""
+    return write_bytes_atomic(mask_path(out, sequence, frame_id), mask_bytes(mask, target_hw))
+
+
+def mask_bytes(mask: np.ndarray, target_hw: Optional[tuple[int, int]] = None) -> bytes:
+    """The ``.npy`` bytes of an aux mask.
 
     Args:
         mask: (H, W) bool (or 0/1 integers), the union of accepted instances.
@@ -160,7 +165,7 @@ def write_mask(
         mask = mask.astype(bool)
     buf = io.BytesIO()
     np.save(buf, np.ascontiguousarray(mask), allow_pickle=False)
-    return write_bytes_atomic(mask_path(out, sequence, frame_id), buf.getvalue())
+    return buf.getvalue()
 
 
 def read_mask(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
@@ -195,7 +200,12 @@ def list_masks(out: PathLike, sequence: str) -> dict[int, Path]:
 
 
 def write_index_mask(out: PathLike, sequence: str, has_moving_object: Mapping[int, bool]) -> Path:
-    """Write ``index_mask.json``: ``{"<frame id>": true/false}``, sorted by frame id.
+    """Write ``index_mask.json`` (see :func:`index_mask_bytes`)."""
+    return write_bytes_atomic(index_mask_path(out, sequence), index_mask_bytes(has_moving_object))
+
+
+def index_mask_bytes(has_moving_object: Mapping[int, bool]) -> bytes:
+    """The bytes of ``index_mask.json``: ``{"<frame id>": true/false}``, sorted by frame id.
 
     Args:
         has_moving_object: frame id -> whether its aux mask is non-empty, one
@@ -207,8 +217,7 @@ def write_index_mask(out: PathLike, sequence: str, has_moving_object: Mapping[in
         _frame_name(frame_id, "")  # validates the id
         entries[str(frame_id)] = bool(has_moving_object[frame_id])
     # Not canonical_json: its sort_keys would order "10" before "9".
-    text = json.dumps(entries, indent=1) + "\n"
-    return write_bytes_atomic(index_mask_path(out, sequence), text.encode())
+    return (json.dumps(entries, indent=1) + "\n").encode()
 
 
 def read_index_mask(out: PathLike, sequence: str) -> dict[int, bool]:
@@ -298,6 +307,11 @@ def write_aux(
     return write_bytes_atomic(aux_json_path(out, sequence, frame_id), canonical_json(doc).encode())
 
 
+def aux_bytes(doc: Mapping[str, Any]) -> bytes:
+    """The bytes of ``aux/<frame>.json`` for an :func:`aux_document`."""
+    return canonical_json(doc).encode()
+
+
 def read_aux(out: PathLike, sequence: str, frame_id: int) -> dict:
     """The aux document of a frame; raises on an unknown schema version."""
     path = aux_json_path(out, sequence, frame_id)
@@ -338,6 +352,11 @@ def records_from_aux(doc: Mapping[str, Any]) -> tuple[InstanceRecord, ...]:
 
 def write_preview(out: PathLike, sequence: str, frame_id: int, image: np.ndarray) -> Path:
     """Write ``aux/<frame>.png`` from an (h, w, 3) uint8 RGB image (:mod:`datagen.masks.previews`)."""
+    return write_bytes_atomic(preview_path(out, sequence, frame_id), preview_bytes(image, frame_id))
+
+
+def preview_bytes(image: np.ndarray, frame_id: int) -> bytes:
+    """The PNG bytes of a preview, from an (h, w, 3) uint8 RGB image."""
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"preview must be (h, w, 3) uint8 RGB, got {image.shape} {image.dtype}")
     ok, encoded = cv2.imencode(
@@ -345,7 +364,7 @@ def write_preview(out: PathLike, sequence: str, frame_id: int, image: np.ndarray
     )
     if not ok:
         raise RuntimeError(f"OpenCV could not encode the preview of frame {frame_id}")
-    return write_bytes_atomic(preview_path(out, sequence, frame_id), encoded.tobytes())
+    return encoded.tobytes()
 
 
 def read_preview(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:

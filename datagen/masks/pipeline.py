@@ -1,4 +1,4 @@
-"""The ``build-masks`` pipeline as stage declarations: instances, depth, moving, match, export.
+"""The ``build-masks`` pipeline as stage declarations: instances, depth, moving, match, export, index.
 
 Each stage is a :class:`~workflows.stage.StageSpec` whose ``compute`` reads
 what it needs through the run context's reader (the I/O edge) and calls the
@@ -10,7 +10,10 @@ pure stage function of :mod:`datagen.stages`:
 | depth | frame | keyframe, temporal frames, stereo frame | :class:`DepthMaps` |
 | moving | frame | images, depth of t (and of t' for ``moving.occlusion``), instances (of t' too for ``moving.silhouette``) | :class:`MovingEvidence` |
 | match | frame | instances and moving of t-1, t, t+1 | :class:`FrameDecision` |
-| export | sequence | match (and, for previews, instances/depth/moving) of every frame | mvobj_mask, index_mask.json, aux |
+| export | frame | match of t (previews: instances/depth/moving of t) | mvobj_mask/<t>.npy, aux/<t>.json, .png |
+| index | sequence | export of every frame | index_mask.json |
+
+The two output stages are :mod:`datagen.masks.export`.
 
 **Neighbours**: the temporal frames of t are ``reader.temporal_ids`` (t-1 and
 t+1 for ``data.frame_count: 2``, offsets times ``data.dilation``) that exist.
@@ -25,7 +28,8 @@ it with the neighbour.
 reads (``source_files``: the images :func:`read_views` reads plus poses and
 calibration for depth and moving; the instance PNG, or the keyframe for Mask
 R-CNN, for instances). Match reads no file, and the export's images are
-those its depth inputs already name. The stages that use torch or OpenCV run
+those its depth inputs already name. The export's key covers every config
+section, since its aux files carry the hash of the whole config. The stages that use torch or OpenCV run
 with ``workflow.threads`` CPU threads (:mod:`datagen.threads`), in-process
 and on dask workers alike, so both give the same bytes.
 
@@ -38,15 +42,13 @@ Everything referenced by the specs is a module-level function (or a
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
-import numpy as np
-
 from datagen.config import PipelineConfig
-from datagen.masks import outputs
-from datagen.masks.previews import preview_grid
+from datagen.masks.export import EXPORT_STAGE, INDEX_STAGE, backends, compute_export, compute_index, thresholds
 from datagen.masks.stage_results import (
     load_decision,
     load_depth,
@@ -63,17 +65,17 @@ from datagen.masks.summary import FrameProblem
 from datagen.run_resources import sequence_reader
 from datagen.stages.matching import match_instances
 from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence
-from datagen.stages.views import KeyframeViews
 from datagen.threads import run_threads
-from monorec.config import config_hash
 from monorec.frames import frame_offsets
 from workflows.stage import SEQUENCE_SCOPE, StageInput, StageSpec
 
-STAGES = ("instances", "depth", "moving", "match", "export")
+__all__ = ["STAGES", "backends", "mask_specs", "plan_frames", "thresholds"]
+STAGES = ("instances", "depth", "moving", "match", EXPORT_STAGE, INDEX_STAGE)
 MATCH_OFFSETS = (-1, 0, 1)  # t-1, t, t+1 (times the dilation)
 MATCH_NEIGHBOURS = tuple(o for o in MATCH_OFFSETS if o != 0)  # optional: sequence ends, failed neighbours
 NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of temporal frames
 STAGE_VERSION = "1"
+EXPORT_VERSION = "2"  # 2: one export task per frame, results list the files written
 
 
 # ------------------------------------------------------------- neighbours
@@ -133,13 +135,15 @@ def frames_used(reader: Any, frames: Sequence[int], config: PipelineConfig) -> l
 # ------------------------------------------------------------ reading edge
 
 
-def read_views(reader: Any, frame_id: int, config: PipelineConfig) -> KeyframeViews:
-    """The keyframe, its temporal frames and its stereo frame, read at the target size.
+def read_views(reader: Any, frame_id: int, config: PipelineConfig) -> Any:
+    """The keyframe, its temporal frames and its stereo frame (a ``KeyframeViews``), read at the target size.
 
     Raises:
         DatasetError: an image fails to decode (the message names it).
         ValueError: the frame has no temporal frame or no stereo image.
     """
+    from datagen.stages.views import KeyframeViews  # torch: imported where a stage runs, not by the command
+
     ids = neighbour_ids(reader, frame_id, config)
     if not ids:
         raise ValueError(f"frame {frame_id} has no temporal frame")
@@ -293,71 +297,17 @@ def compute_match(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> Fr
     return FrameDecision(result, previous if before is not None else None, following if after is not None else None)
 
 
-def backends(config: PipelineConfig) -> dict[str, str]:
-    """Backend names of the run (recorded in aux files and the summary)."""
-    return {
-        "instances": config.instances.backend,
-        "depth": config.depth.backend,
-        "perceptual": config.perceptual.backend,
-    }
-
-
-def thresholds(config: PipelineConfig) -> dict[str, float]:
-    """t1, t2 (in the perceptual backend's units) and t3."""
-    section = config.perceptual.vgg16 if config.perceptual.backend == "vgg16" else config.perceptual.ssim
-    return {
-        "stereo": section.stereo_threshold,
-        "temporal": section.temporal_threshold,
-        "depth_ratio": config.moving.depth_ratio_threshold,
-    }
-
-
-def compute_export(ctx: Any, sequence: str, frame_id: None, inputs: Mapping) -> dict:
-    """Write mvobj_mask/*.npy, aux/*.json (and previews) of every frame, then index_mask.json."""
-    cfg = ctx.config
-    out = Path(ctx.out_dir)
-    frames = sorted(f for s, f in inputs if s == "match")
-    index: dict[int, bool] = {}
-    extra = {"backends": backends(cfg), "config_hash": config_hash(cfg)}
-    for f in frames:
-        decision: FrameDecision = inputs[("match", f)]
-        outputs.write_mask(out, sequence, f, decision.result.mask, cfg.data.target_size)
-        outputs.write_aux(out, sequence, f, decision.result, decision.previous, decision.next, extra)
-        if cfg.export.previews:
-            outputs.write_preview(out, sequence, f, preview(ctx, sequence, f, decision, inputs))
-        index[f] = decision.result.has_moving_object
-    outputs.write_index_mask(out, sequence, index)
-    return {"frames": len(index), "moving_frames": int(sum(index.values()))}
-
-
-def preview(ctx: Any, sequence: str, frame_id: int, decision: FrameDecision, inputs: Mapping) -> np.ndarray:
-    """The labelled preview grid of one keyframe."""
-    cfg = ctx.config
-    t = thresholds(cfg)
-    return preview_grid(
-        sequence_reader(ctx, sequence).read_image(frame_id),
-        inputs[("instances", frame_id)],
-        decision.result.records,
-        inputs[("depth", frame_id)],
-        inputs[("moving", frame_id)],
-        stereo_threshold=t["stereo"],
-        temporal_threshold=t["temporal"],
-        ratio_threshold=t["depth_ratio"],
-        inv_depth_range=tuple(cfg.cost_volume.inv_depth_min_max),
-        title=f"{sequence} / {frame_id:06d}",
-    )
-
-
 # ------------------------------------------------------------------- specs
 
 
 def mask_specs(config: PipelineConfig) -> list[StageSpec]:
-    """The five stages of ``build-masks`` for this config.
+    """The six stages of ``build-masks`` for this config.
 
     The moving stage consumes the depth of the temporal frames only when
     ``moving.occlusion`` needs it, and their instances only for
     ``moving.silhouette``; export consumes instances, depth and moving only
-    when it writes previews.
+    when it writes previews. Index consumes the export of every frame; a
+    frame whose export failed is left out of ``index_mask.json``.
     """
     offsets = tuple(frame_offsets(config.data.frame_count))
     moving_inputs = [StageInput("depth")]
@@ -367,9 +317,9 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
         moving_inputs.append(StageInput("instances"))
     if config.moving.silhouette:
         moving_inputs.append(StageInput("instances", offsets, optional=True))
-    export_inputs = [StageInput("match", optional=True)]
+    export_inputs = [StageInput("match")]
     if config.export.previews:
-        export_inputs += [StageInput(s, optional=True) for s in ("instances", "depth", "moving")]
+        export_inputs += [StageInput(s) for s in ("instances", "depth", "moving")]
     return [
         StageSpec(
             "instances",
@@ -416,14 +366,24 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
             version=STAGE_VERSION,
         ),
         StageSpec(
-            "export",
+            EXPORT_STAGE,
             tuple(export_inputs),
-            ("export", "data", "perceptual", "moving", "cost_volume"),
+            tuple(f.name for f in dataclasses.fields(PipelineConfig)),  # aux files carry the whole config's hash
             compute_export,
             save_json,
             load_json,
             suffix=".json",
+            version=EXPORT_VERSION,
+        ),
+        StageSpec(
+            INDEX_STAGE,
+            (StageInput(EXPORT_STAGE, optional=True),),
+            (),
+            compute_index,
+            save_json,
+            load_json,
+            suffix=".json",
             scope=SEQUENCE_SCOPE,
-            version=STAGE_VERSION,
+            version=EXPORT_VERSION,
         ),
     ]

@@ -68,6 +68,14 @@ class RunSummary:
             self.static += r.decision == "static"
             self.undecided += r.decision == "undecided"
 
+    def add_counts(self, counts: dict) -> None:
+        """Count a frame from its export result's ``counts`` (instances, moving, static, undecided)."""
+        self.frames += 1
+        self.instances += int(counts["instances"])
+        self.accepted += int(counts["moving"])
+        self.static += int(counts["static"])
+        self.undecided += int(counts["undecided"])
+
     def add_seconds(self, stage: str, seconds: float) -> None:
         """Add time spent in a stage."""
         self.stage_seconds[stage] = self.stage_seconds.get(stage, 0.0) + float(seconds)
@@ -97,7 +105,12 @@ class RunSummary:
 
 def write_summary(out: PathLike, summary: RunSummary) -> Path:
     """Write ``OUT/summary.json``."""
-    return write_bytes_atomic(summary_path(out), canonical_json(summary.as_dict()).encode())
+    return write_bytes_atomic(summary_path(out), summary_bytes(summary))
+
+
+def summary_bytes(summary: RunSummary) -> bytes:
+    """The bytes of ``OUT/summary.json``."""
+    return canonical_json(summary.as_dict()).encode()
 
 
 def read_summary(out: PathLike) -> dict:

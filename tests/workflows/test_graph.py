@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 
 import pytest
 from toy_data import toy_config
 from toy_run import load_npz, save_npz, toy_specs
 
+from workflows.cache import write_checksum
 from workflows.graph import TaskId, build_graph, downstream_of, stage_order
 from workflows.plan import RunPlan, SequencePlan
 from workflows.stage import StageInput, StageSpec
@@ -19,6 +21,13 @@ CFG = toy_config()
 def plan(frames=range(8), available=None, dilation=1, seq="00") -> RunPlan:
     frames = tuple(frames)
     return RunPlan((SequencePlan(seq, frames, tuple(available if available is not None else frames)),), dilation)
+
+
+def fake_result(path) -> None:
+    """An empty cache entry with its checksum file (what counts as cached)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"")
+    write_checksum(path, hashlib.sha256(b"").hexdigest())
 
 
 def deps_of(graph, stage, frame, seq="00"):
@@ -101,8 +110,7 @@ def test_cached_results_are_reused_and_only_needed_tasks_kept(tmp_path):
     g = build_graph(specs, plan(), CFG, "/ds", tmp_path)
     for t in g:  # pretend match ran for every frame
         if t.id.stage == "match":
-            t.path.parent.mkdir(parents=True, exist_ok=True)
-            t.path.write_bytes(b"")
+            fake_result(t.path)
     g2 = build_graph(specs, plan(), CFG, "/ds", tmp_path)
     assert g2.counts() == {"instances": 0, "depth": 0, "moving": 0, "match": 8, "export": 1}
     assert g2.counts(CACHED)["match"] == 8 and g2.counts(PENDING)["export"] == 1
@@ -116,8 +124,7 @@ def test_force_recomputes_a_stage_and_everything_after_it(tmp_path):
     assert downstream_of(specs, ["moving"]) == {"moving", "match", "export"}
     g = build_graph(specs, plan(), CFG, "/ds", tmp_path)
     for t in g:
-        t.path.parent.mkdir(parents=True, exist_ok=True)
-        t.path.write_bytes(b"")
+        fake_result(t.path)
     cached = build_graph(specs, plan(), CFG, "/ds", tmp_path)
     assert sum(cached.counts(PENDING).values()) == 0 and len(cached) == 1  # only the cached export
     forced = build_graph(specs, plan(), CFG, "/ds", tmp_path, force=["moving"])

@@ -42,7 +42,7 @@ def test_official_layout(small_masks):
         summary["frames"] == FRAMES
         and summary["instances"] == summary["accepted"] + summary["static"] + summary["undecided"]
     )
-    assert set(summary["stage_seconds_per_frame"]) == {"instances", "depth", "moving", "match", "export"}
+    assert set(summary["stage_seconds_per_frame"]) == {"instances", "depth", "moving", "match", "export", "index"}
     assert summary["failures"] == [] and summary["info"]["status"] == "ok"
 
 
@@ -87,7 +87,7 @@ def test_a_corrupt_image_fails_its_frames_and_the_rest_complete(small_synth, sma
     # is made without it, as at a sequence end, and that partial result is not cached.
     report = json.loads((out / "run-report.json").read_text())
     partial = {(t["stage"], t["frame"]) for t in report["partial"]}
-    assert {("match", 2), ("export", None)} <= partial and 2 in written
+    assert {("match", 2), ("export", 2), ("index", None)} <= partial and 2 in written
     assert json.loads((out / "sequences/00/aux/000002.json").read_text())["neighbours"]["prev"] is None
     assert "ran without a failed input" in captured.err
     # After the fix, the same command recomputes the failed and the partial
@@ -95,7 +95,8 @@ def test_a_corrupt_image_fails_its_frames_and_the_rest_complete(small_synth, sma
     shutil.copy2(dataset / "sequences/00/image_2/000000.png", image)
     assert build(broken, out) == 0
     status = {(t["stage"], t["frame"]): t["status"] for t in read_manifest(out / ".work")["tasks"]}
-    assert all(status[("match", f)] == "computed" for f in (0, 1, 2)) and status[("match", 4)] == "cached"
+    assert all(status[("match", f)] == "computed" for f in (0, 1, 2)) and status[("export", 4)] == "cached"
+    assert ("match", 4) not in status  # frame 4's export is cached and OUT holds it: nothing upstream is read
     assert status[("depth", 3)] == "cached"  # frame 3 never read frame 0
     for name in ("mvobj_mask", "aux"):
         for f in sorted((small_masks / "sequences/00" / name).iterdir()):

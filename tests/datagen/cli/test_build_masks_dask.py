@@ -170,7 +170,8 @@ def test_a_threshold_change_recomputes_moving_match_and_export_only(synth, refer
         "depth": {"cached": all_frames},
         "moving": {"computed": all_frames},
         "match": {"computed": all_frames},
-        "export": {"computed": {None}},
+        "export": {"computed": all_frames},
+        "index": {"computed": {None}},
     }
     now = {p: p.stat().st_mtime_ns for stage in ("instances", "depth") for p in (work / SEQ / stage).iterdir()}
     assert now == kept  # not rewritten, and no result added beside them
@@ -292,15 +293,15 @@ def test_rewriting_a_dataset_file_recomputes_the_frames_that_read_it(synth, tmp_
     readers = {REWRITTEN - 1, REWRITTEN, REWRITTEN + 1} & set(range(FRAMES))
     expected = _expected({"depth": readers, "moving": readers}, config)
     assert expected["instances"] == set() and min(expected["match"]) > 0  # frame 0 is untouched
-    assert _computed(work) == {**{s: expected[s] for s in ("depth", "moving", "match")}, "export": {None}}
+    assert _computed(work) == {**{s: expected[s] for s in ("depth", "moving", "match", "export")}, "index": {None}}
 
     # an instance PNG: that frame's instances, then what consumes them
     _rewrite_png(seq / "instances" / "000002.png")
     assert main(_argv(dataset, out, "--workers", "0")) == 0
     expected = _expected({"instances": {2}}, config)
     assert _computed(work) == {
-        **{s: expected[s] for s in ("instances", "moving", "match") if expected[s]},
-        "export": {None},
+        **{s: expected[s] for s in ("instances", "moving", "match", "export") if expected[s]},
+        "index": {None},
     }
 
     # the poses (every frame reads them): all depth and moving, no instances

@@ -63,4 +63,5 @@ def test_specs_declare_only_the_inputs_the_config_needs():
     assert improved["export"] == [("match", (0,))]
     specs = mp.mask_specs(load_pipeline_config(None, []))
     assert [s.name for s in specs] == list(mp.STAGES)
-    assert specs[-1].scope == "sequence"
+    assert specs[-1].scope == "sequence" and specs[-2].scope == "frame"  # index, export (one task per frame)
+    assert [(i.stage, i.optional) for i in specs[-1].inputs] == [("export", True)]

@@ -1,0 +1,56 @@
+"""The lock on an output folder: one command at a time writes into OUT.
+
+Every command that writes into a mask output folder (``datagen
+build-masks``, and the commands that add files beside the masks) holds
+``OUT/.lock`` while it writes. The lock is on OUT itself, not on the stage
+cache, so two commands with different ``workflow.work_dir`` cannot share
+one OUT either. It is a ``flock`` (:func:`workflows.locks.exclusive_lock`):
+the kernel drops it when its process dies, so a killed command never blocks
+the next one, and the file says who holds it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Iterator, Union
+
+from workflows.errors import WorkDirBusy
+from workflows.locks import exclusive_lock
+
+OUT_LOCK_NAME = ".lock"
+
+
+class OutputFolderBusy(WorkDirBusy):
+    """Another command holds the output folder's lock (a ``WorkflowError``: exit code 2 in the CLI)."""
+
+
+def out_lock_path(out: Union[str, Path]) -> Path:
+    """``OUT/.lock``."""
+    return Path(out) / OUT_LOCK_NAME
+
+
+@contextlib.contextmanager
+def hold_out_lock(out: Path) -> Iterator[Path]:
+    """Hold the lock on the output folder ``out`` (created if needed) for the block.
+
+    Args:
+        out: the output folder.
+
+    Yields:
+        The lock file's path.
+
+    Raises:
+        OutputFolderBusy: another command holds it; the message names the
+            lock file and the holder (pid, host, command line).
+    """
+    path = out_lock_path(out)
+
+    def busy(holder: str) -> OutputFolderBusy:
+        return OutputFolderBusy(
+            f"output folder {Path(out)} is in use by another running command ({holder}; it holds {path}); "
+            "wait for it or use another --out"
+        )
+
+    with exclusive_lock(path, busy) as held:
+        yield held

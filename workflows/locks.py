@@ -1,0 +1,66 @@
+"""Exclusive folder locks that name their holder and die with it.
+
+:func:`exclusive_lock` takes a ``flock`` on a lock file and writes who holds
+it (pid, host, command line) into the file, so a second command that finds
+the lock taken can say who has it. The kernel releases a ``flock`` when its
+process dies, so a killed command never leaves a stale lock. The engine's
+work-directory lock (:func:`workflows.cache.work_dir_lock`) and the output
+folder lock of the commands that write into one (``datagen``'s
+``hold_out_lock``) are both built on it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import socket
+import sys
+from pathlib import Path
+from typing import Callable, Iterator
+
+HOLDER_MAX_CHARS = 500  # of the holder's description read back into an error message
+
+
+def holder_text() -> str:
+    """Who this process is: ``pid 123 on host: datagen build-masks ...``."""
+    command = " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]) if sys.argv and sys.argv[0] else "python"
+    return f"pid {os.getpid()} on {socket.gethostname()}: {command}"
+
+
+def read_holder(path: Path) -> str:
+    """The holder description written into a lock file ("" when unreadable or empty)."""
+    try:
+        return Path(path).read_text(errors="replace").strip()[:HOLDER_MAX_CHARS]
+    except OSError:
+        return ""
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: Path, busy: Callable[[str], Exception]) -> Iterator[Path]:
+    """Hold an exclusive lock on the file ``path`` (created with its folders) for the block.
+
+    Args:
+        path: the lock file.
+        busy: builds the exception to raise when another live process holds
+            it, from the holder's description (what it wrote into the file).
+
+    Raises:
+        Exception: ``busy(holder)`` when the lock is taken.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise busy(read_holder(path) or "holder unknown") from None
+        try:
+            with contextlib.suppress(OSError):  # who holds it is for messages only
+                handle.seek(0)
+                handle.truncate()
+                handle.write(holder_text() + "\n")
+                handle.flush()
+            yield path
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
