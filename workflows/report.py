@@ -163,8 +163,8 @@ class RunReport:
         }
 
     def write(self, path: Path) -> Path:
-        """Write the report atomically."""
-        return write_json_atomic(Path(path), self.to_json())
+        """Write the report atomically (an OSError names the file)."""
+        return write_json_named(Path(path), self.to_json())
 
 
 def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], started: float) -> Path:
@@ -204,7 +204,17 @@ def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], star
         "cached": sum(t["status"] == CACHED for t in tasks),
         "tasks": tasks,
     }
-    return write_json_atomic(work_dir / MANIFEST_NAME, doc)
+    return write_json_named(work_dir / MANIFEST_NAME, doc)
+
+
+def write_json_named(path: Path, doc: dict) -> Path:
+    """:func:`monorec.files.write_json_atomic`, with the file named in an OSError (a full disk)."""
+    try:
+        return write_json_atomic(path, doc)
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
 
 
 def run_status(outcomes: Iterable[Outcome], interrupted: bool = False) -> str:

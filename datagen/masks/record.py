@@ -75,19 +75,33 @@ def write_files(out: PathLike, files: Mapping[Path, bytes]) -> dict[str, dict]:
 
     Raises:
         OSError: a write failed (e.g. a full disk); the message names the file.
-            Files written before it stay complete under their final names;
-            the one that failed leaves nothing (no temporary file either).
+            The files this call wrote before it are deleted and the one that
+            failed leaves nothing (no temporary file either), so a task's
+            files are in OUT all together or not at all (old versions of
+            them may have been replaced or removed).
     """
     entries = {}
-    for path, data in files.items():
-        try:
-            write_bytes_atomic(path, data)
-        except OSError as exc:
-            if exc.filename is None:
-                raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
-            raise
-        entries[relative_name(out, path)] = file_entry(data)
+    written: list[Path] = []
+    try:
+        for path, data in files.items():
+            write_named(path, data)
+            written.append(Path(path))
+            entries[relative_name(out, path)] = file_entry(data)
+    except OSError:
+        for path in written:  # all of a task's files or none: the run redoes the task
+            path.unlink(missing_ok=True)
+        raise
     return entries
+
+
+def write_named(path: PathLike, data: bytes) -> Path:
+    """:func:`monorec.files.write_bytes_atomic`, with the file named in an OSError (a full disk)."""
+    try:
+        return write_bytes_atomic(path, data)
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
 
 
 class OutputRecord:
@@ -135,7 +149,7 @@ class OutputRecord:
             "config_hash": self.config_hash,
             "files": self.files,
         }
-        return write_bytes_atomic(record_path(self.out), canonical_json(doc).encode())
+        return write_named(record_path(self.out), canonical_json(doc).encode())
 
     def owned(self, stage: str, sequence: Optional[str], frame: Optional[int]) -> list[str]:
         """Names of the files the task ``(stage, sequence, frame)`` wrote, per the record."""

@@ -63,3 +63,31 @@ def test_files_fingerprint_follows_size_and_mtime(tmp_path):
     assert files_fingerprint([a, b]) != first
     missing = files_fingerprint([a, tmp_path / "gone.png"])
     assert missing == files_fingerprint([a, tmp_path / "gone.png"]) != files_fingerprint([a])
+
+
+def test_checksums_mark_what_is_cached_and_catch_damage(tmp_path):
+    import hashlib
+
+    from workflows.cache import CorruptCacheEntry, checksum_path, is_cached, load_verified, verify_entry, write_checksum
+
+    entry = tmp_path / "000001-abc.npz"
+    entry.write_bytes(b"result bytes")
+    assert not is_cached(entry)  # no checksum file: not a cached result
+    write_checksum(entry, hashlib.sha256(b"result bytes").hexdigest())
+    assert is_cached(entry) and checksum_path(entry).name == "000001-abc.npz.sha256"
+    assert load_verified(entry, lambda p: p.read_bytes()) == b"result bytes"
+    entry.write_bytes(b"result byte")  # truncated
+    with pytest.raises(CorruptCacheEntry, match="checksum mismatch") as err:
+        verify_entry(entry)
+    assert err.value.path == entry
+    checksum_path(entry).write_text("not a digest\n")
+    with pytest.raises(CorruptCacheEntry, match="no valid checksum"):
+        verify_entry(entry)
+
+
+def test_a_busy_lock_names_its_holder(tmp_path):
+    with work_dir_lock(tmp_path / "w") as path:
+        assert f"pid {os.getpid()}" in path.read_text()
+        with pytest.raises(WorkDirBusy, match=f"pid {os.getpid()} on .*{path}"):
+            with work_dir_lock(tmp_path / "w"):
+                pass
