@@ -14,6 +14,16 @@ clock starts, so the figures are the steady state (cluster start-up is
 printed separately). Every run's outputs are checked to be byte-identical
 to the in-process run's.
 
+The ``command`` section times the whole ``datagen build-masks`` command as a
+user runs it (the console script in a child process, cluster start, setup,
+export and exit included) with ``--workers 1`` and ``--workers 2`` on a
+``--command-frames`` synthetic sequence (configs/classical.yaml), and prints
+beside the 2-vs-1 ratio the ceilings measured in the same run: two
+independent CPU-bound processes (throughput) and the real depth stage in two
+plain processes (per task). ``--baseline-code DIR`` (a checkout of older
+code) times that code's command in the same run, interleaved, for a
+before/after comparison; outputs of every run must be byte-identical.
+
 Pipelines are registered in ``PIPELINES``: ``build-masks`` (the real stages
 of ``datagen build-masks`` with configs/classical.yaml, the default) and
 ``toy`` (tests/workflows/toy_run.py, the five-stage toy with the shape of
@@ -23,6 +33,7 @@ and on a worker the same work is done the same way.
 
     python benchmarks/scaling.py --frames 20 80
     python benchmarks/scaling.py --pipeline toy --frames 20 80
+    python benchmarks/scaling.py --sections command --command-frames 48 [--baseline-code /tmp/old-checkout]
 """
 
 from __future__ import annotations
@@ -40,9 +51,11 @@ from typing import Any, Callable, Optional, Sequence
 
 REPO = Path(__file__).resolve().parents[1]
 TOY_DIR = REPO / "tests" / "workflows"
-for extra in (str(REPO), str(TOY_DIR)):  # toy_run by name, here and in spawned workers
+for extra in (str(REPO), str(TOY_DIR), str(REPO / "benchmarks")):  # toy_run by name, here and in spawned workers
     if extra not in sys.path:
         sys.path.insert(1, extra)
+
+import command_timing  # noqa: E402
 
 from workflows import ClusterOptions, RunContext, RunOptions, RunPlan, run_stages  # noqa: E402
 
@@ -55,6 +68,8 @@ RATIO_GOAL = 1.7
 KIB = 1024
 CONTROL_LOOPS = 5_000_000  # pure-Python loop of the machine check, ~1 s
 DEFAULT_REPEATS = 2  # best of N: the figures are taken on a shared, noisy machine
+COMMAND_FRAMES = 48
+CEILING_SHARE = 0.9  # the command's 2-vs-1 goal: min(RATIO_GOAL, CEILING_SHARE x the machine's ceiling)
 
 
 @dataclass(frozen=True)
@@ -264,6 +279,78 @@ def _keep_best(best: dict, row: dict) -> None:
         best[row["config"]] = row
 
 
+def measure_command(
+    root: Path, frames: int, size: tuple[int, int], repeats: int, codes: dict[str, Path]
+) -> tuple[dict, float, float, float]:
+    """Best (lowest wall) run per (code, workers); the throughput ceiling; the depth ceiling (s alone, ratio)."""
+    dataset = _synthetic_dataset(root, frames, size)
+    before = parallel_ceiling()
+    depth_alone, depth_ratio = command_timing.depth_ceiling(dataset, size, root / "ceiling-out")
+    best: dict = {}
+    reference: Optional[dict] = None
+    for _ in range(repeats):
+        for code, code_dir in codes.items():  # interleaved: drift of the machine's load hits both alike
+            for workers in (1, 2):
+                out = root / f"cmd-{code}-{workers}w"
+                run = command_timing.time_command(code, code_dir, dataset, out, workers, size, frames)
+                got = command_timing.output_bytes(out)
+                reference = reference or got
+                if got != reference:
+                    raise RuntimeError(f"{code} --workers {workers}: outputs differ from the first run's")
+                key = (code, workers)
+                if key not in best or run.wall_s < best[key].wall_s:
+                    best[key] = run
+    ceiling = min(before, parallel_ceiling())
+    return best, ceiling, depth_alone, depth_ratio
+
+
+def print_command(best: dict, ceiling: float, depth_alone: float, depth_ratio: float, frames: int, size, load) -> dict:
+    stages = [
+        s
+        for s in ("instances", "depth", "moving", "match", "export", "index")
+        if any(s in r.per_task_s for r in best.values())
+    ]
+    print(
+        f"\nwhole command: datagen build-masks, configs/classical.yaml, {frames} frames of {size[1]}x{size[0]}, "
+        f"{multiprocessing.cpu_count()} CPU cores; load average {load[0]:.2f} before, {load[1]:.2f} after"
+    )
+    print(
+        f"machine: 2 independent CPU-bound processes give x{ceiling:.2f} the throughput of 1; the depth stage of one "
+        f"frame takes {depth_alone:.2f} s alone and x{depth_ratio:.2f} that per task in 2 plain processes at once"
+    )
+    head = f"{'code':<6} {'workers':>7} {'wall s':>8} {'setup s':>8} {'task s':>8}  s per task: " + " ".join(
+        f"{s:>9}" for s in stages
+    )
+    print(head)
+    print("-" * len(head))
+    for (code, workers), r in sorted(best.items()):
+        cells = " ".join(f"{r.per_task_s.get(s, float('nan')):>9.3f}" for s in stages)
+        print(f"{code:<6} {workers:>7} {r.wall_s:>8.2f} {r.setup_s:>8.2f} {r.task_s:>8.1f}  {'':>11} {cells}")
+    goal = min(RATIO_GOAL, CEILING_SHARE * ceiling)
+    summary = {"ceiling": ceiling, "depth_ceiling": depth_ratio, "goal": goal}
+    for code in sorted({c for c, _ in best}):
+        one, two = best[(code, 1)], best[(code, 2)]
+        ratio = one.wall_s / two.wall_s
+        per_task = (two.task_s / two.tasks) / (one.task_s / one.tasks)
+        depth = two.per_task_s["depth"] / one.per_task_s["depth"]
+        verdict = "meets" if ratio >= goal else "below"
+        print(
+            f"{code}: 2 vs 1 workers, whole command x{ratio:.2f} ({verdict} the goal x{goal:.2f} = min({RATIO_GOAL}, "
+            f"{CEILING_SHARE} x {ceiling:.2f})); mean s per task x{per_task:.2f}, depth x{depth:.2f} "
+            f"(machine: x{depth_ratio:.2f}); setup {one.setup_s:.2f} s / {two.setup_s:.2f} s"
+        )
+        summary[code] = {
+            "ratio": ratio,
+            "per_task": per_task,
+            "depth_per_task": depth,
+            "setup_1": one.setup_s,
+            "setup_2": two.setup_s,
+            "wall_1": one.wall_s,
+            "wall_2": two.wall_s,
+        }
+    return summary
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--pipeline", choices=sorted(PIPELINES), default="build-masks")
@@ -271,10 +358,30 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--size", default=f"{DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}", help="HxW")
     p.add_argument("--root", type=Path, default=REPO / "out" / "bench" / "scaling", help="datasets and outputs")
     p.add_argument("--repeats", type=int, default=DEFAULT_REPEATS, help="best of N runs per configuration")
+    p.add_argument("--sections", nargs="+", choices=("stages", "command"), default=["stages", "command"])
+    p.add_argument("--command-frames", type=int, default=COMMAND_FRAMES, help="frames of the whole-command runs")
+    p.add_argument("--baseline-code", type=Path, default=None, help="a checkout of older code to time beside this one")
     p.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = p.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     args.root.mkdir(parents=True, exist_ok=True)
+    figures: dict = {}
+    if "command" in args.sections:
+        codes = {"new": REPO}
+        if args.baseline_code is not None:
+            codes = {"old": args.baseline_code.resolve(), **codes}
+        load_before = command_timing.load_average() or float("nan")
+        best, ceiling, alone, ratio = measure_command(args.root, args.command_frames, size, args.repeats, codes)
+        load = (load_before, command_timing.load_average() or float("nan"))
+        figures["command"] = print_command(best, ceiling, alone, ratio, args.command_frames, size, load)
+    if "stages" in args.sections:
+        figures["stages"] = stage_section(args, size)
+    if args.json:
+        args.json.write_text(json.dumps(figures, indent=2))
+    return 0
+
+
+def stage_section(args: argparse.Namespace, size: tuple[int, int]) -> dict:
     ceiling_before = parallel_ceiling()
     rows = measure(args.pipeline, args.root, args.frames, size, args.repeats)
     ceiling = min(ceiling_before, parallel_ceiling())
@@ -304,9 +411,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             f"{frames} frames: 2 vs 1 workers x{ratio:.2f} ({verdict} the {RATIO_GOAL} goal; machine ceiling x{ceiling:.2f}); "
             f"dask overhead at 1 worker {overhead:+.1%}"
         )
-    if args.json:
-        args.json.write_text(json.dumps({"rows": rows, "summary": summary}, indent=2))
-    return 0
+    return {"rows": rows, "summary": summary}
 
 
 if __name__ == "__main__":

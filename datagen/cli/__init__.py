@@ -7,31 +7,43 @@ reads config files) and calls library code with typed arguments.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from typing import Optional, Sequence
 
-from datagen.cli import build_masks, build_shards, check, demo, evaluate, synth, verify
 from datagen.cli.common import run_guarded
 
+# Subcommand -> its module, in help order. main() imports only the one it runs, so a
+# command (and every dask worker process it starts, which imports this script) loads
+# what that command needs, not torch for all of them.
+COMMANDS = {
+    "check": "check",
+    "synth": "synth",
+    "build-masks": "build_masks",
+    "evaluate": "evaluate",
+    "build-shards": "build_shards",
+    "verify": "verify",
+    "demo": "demo",
+}
 
-def build_parser() -> argparse.ArgumentParser:
+
+def build_parser(only: Optional[str] = None) -> argparse.ArgumentParser:
+    """The ``datagen`` parser with every subcommand (or only ``only``)."""
     parser = argparse.ArgumentParser(
         prog="datagen",
         description="Auxiliary moving-object masks and training data for MonoRec.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    check.register(sub)
-    synth.register(sub)
-    build_masks.register(sub)
-    evaluate.register(sub)
-    build_shards.register(sub)
-    verify.register(sub)
-    demo.register(sub)
+    for name, module in COMMANDS.items():
+        if only is None or name == only:
+            importlib.import_module(f"datagen.cli.{module}").register(sub)
     return parser
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = build_parser()
+    """Run one ``datagen`` subcommand; the process exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()

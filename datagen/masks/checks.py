@@ -54,9 +54,9 @@ def check_models(config: PipelineConfig) -> list[str]:
     Raises:
         WeightsError, DepthCheckpointError: a missing or unusable file (both DatasetError).
     """
-    from datagen.weights import MASKRCNN_COCO, VGG16_IMAGENET, resolve_weights
-
-    warnings = []
+    warnings: list[str] = []
+    if config.instances.backend == "maskrcnn" or config.perceptual.backend == "vgg16":
+        from datagen.weights import MASKRCNN_COCO, VGG16_IMAGENET, resolve_weights  # torch: only when needed
     if config.instances.backend == "maskrcnn":
         if config.instances.maskrcnn.random_weights:
             warnings.append(RANDOM_WEIGHTS_WARNING.format(what="Mask R-CNN", key="instances.maskrcnn.random_weights"))
