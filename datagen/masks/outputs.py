@@ -6,6 +6,7 @@ OUT/sequences/<seq>/index_mask.json              {"168": true, ...}, one key per
 OUT/sequences/<seq>/aux/<frame:06d>.json         every instance and its decision
 OUT/sequences/<seq>/aux/<frame:06d>.png          preview grid
 OUT/summary.json                                 run summary
+OUT/record.json                                  what the exports wrote (datagen.masks.record)
 ```
 
 The first two are exactly what the official MonoRec loader

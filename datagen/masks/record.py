@@ -233,7 +233,11 @@ class RecordCheck:
         self.checked += 1
         owner = (task_id.stage, task_id.sequence, task_id.frame)
         result = load()
-        why = self.why_stale(owner, self.files_of(result))
+        try:
+            files = dict(self.files_of(result))
+        except (KeyError, TypeError, ValueError, AttributeError):
+            return "its cached result lists no files"
+        why = self.why_stale(owner, files)
         if why is None:
             self.current[owner] = result
         return why
