@@ -214,3 +214,19 @@ def test_dask_workers_give_the_same_masks(small_synth, small_masks, tmp_path):
     assert code == 0
     for f in sorted((small_masks / "sequences/00/mvobj_mask").glob("*.npy")):
         assert f.read_bytes() == (out / "sequences/00/mvobj_mask" / f.name).read_bytes()
+
+
+def test_the_command_and_its_workers_start_without_torch():
+    """The client never runs a stage, so it need not import torch (seconds of setup); workers import it on first use."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from datagen.cli import build_parser; "
+        "from datagen.cli.build_masks import resolve_device; build_parser('build-masks'); "
+        "import datagen.masks.pipeline, datagen.masks.output_book, workflows.engine; "
+        "resolve_device('cpu'); print(sorted(m for m in ('torch', 'torchvision') if m in sys.modules))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
