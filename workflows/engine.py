@@ -149,6 +149,7 @@ def run_stages(
                         _say(stream, _repair_line(corrupt))
                         for path, _ in corrupt.values():
                             remove_entry(Path(path))
+                        _remove_partial_results(outcomes.values())  # their tasks run again in this round
                         done_ok = {t for t, o in outcomes.items() if o.ok and not o.partial}
                         again = build_graph(
                             specs,

@@ -35,6 +35,7 @@ def test_a_truncated_and_a_bit_flipped_entry_are_recomputed_once(reference, tmp_
     assert {(r["stage"], r["frame"]) for r in report.repaired} == {("moving", 5)}
     assert "corrupt cache entr" in text and "moving of sequence 00, frame 5" in text
     verify_entry(moving)  # rewritten with a matching checksum
+    assert not [p for p in work.rglob(".*") if p.name != ".lock"]  # the first round's partial results are gone
     doc = json.loads((out / "run-report.json").read_text())
     assert "checksum mismatch" in doc["repaired"][0]["reason"] and doc["failures"] == []
     fresh, _ = run_toy(dataset, tmp_path / "fresh", overrides=["match.moving_ratio_threshold=0.3"])
