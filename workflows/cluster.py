@@ -221,6 +221,9 @@ def connect(options: ClusterOptions) -> Iterator[Connection]:
         client = Client(cluster, set_as_default=False)
         try:
             client.wait_for_workers(n_workers)
+            from workflows.worker_exit import FastExit
+
+            client.register_plugin(FastExit())  # closing the cluster takes 0.1 s instead of seconds
             what = f"LocalCluster: {n_workers} worker processes x 1 thread at {cluster.scheduler_address}"
             yield Connection(client, what, _dashboard_text(client), n_workers)
         finally:
