@@ -21,6 +21,7 @@ from datagen.cloud.record import write_record
 from datagen.cloud.static_depth import StaticDepth, StaticDepthError
 from datagen.config import PipelineConfig
 from datagen.masks.out_lock import hold_out_lock
+from datagen.masks.record import record_written
 from datagen.masks.run_config import recorded_config, run_config_path
 from datagen.masks.summary import read_summary
 from datagen.readers import open_sequences
@@ -107,8 +108,9 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError(str(exc)) from None
         if args.preview is not None:
             write_preview(args.preview, render_preview(read_ply(args.out), result.poses))
-        write_record(args.masks, result, options, args.out, args.preview, config_hash(cfg))
+        cloud_json = write_record(args.masks, result, options, args.out, args.preview, config_hash(cfg))
         report = write_report(args.masks)
+        record_written(args.masks, "pointcloud", [cloud_json, args.out, report])
     print(format_result(result, args.out, args.preview, report))
     return 0
 

@@ -8,6 +8,8 @@ from pathlib import Path
 from datagen.cli.common import CommandError
 from datagen.masks.evaluation import GroundTruthError
 from datagen.masks.out_lock import hold_out_lock
+from datagen.masks.record import record_written
+from datagen.report.contents import EVALUATION_NAME
 from datagen.report.html_page import write_report
 
 
@@ -33,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     with hold_out_lock(args.out):
         try:
             path = write_report(args.out, args.gt)
+            record_written(args.out, "report-command", [path, args.out / EVALUATION_NAME])
         except GroundTruthError as exc:
             raise CommandError(str(exc)) from None
     print(f"report        {path}")

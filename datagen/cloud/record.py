@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
-from datagen.cloud.fusion import CloudResult
 from datagen.masks.outputs import canonical_json, read_json
 from monorec.files import write_text_atomic
-from monorec.pointcloud import CloudOptions
+
+if TYPE_CHECKING:  # types only: the report reads this record and must not load torch for it
+    from datagen.cloud.fusion import CloudResult
+    from monorec.pointcloud import CloudOptions
 
 RECORD_NAME = "pointcloud.json"
 RECORD_SCHEMA_VERSION = 1
