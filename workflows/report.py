@@ -82,6 +82,11 @@ class RunReport:
         setup_s: seconds before the first task was handed out (graph, cluster start).
         frames: frames planned.
         removed_temp_files: leftovers of killed writers removed at start.
+        rerun: cached tasks run again because the command's check found
+            what they wrote outside the cache missing or different
+            (``{sequence, frame, stage, reason}``).
+        repaired: corrupt cache entries (bytes not matching their checksum)
+            that were deleted and recomputed (``{sequence, frame, stage, reason}``).
     """
 
     status: str
@@ -94,6 +99,8 @@ class RunReport:
     frames: int = 0
     removed_temp_files: int = 0
     setup_s: float = 0.0
+    rerun: list[dict] = field(default_factory=list)
+    repaired: list[dict] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
@@ -156,11 +163,13 @@ class RunReport:
                 if o.partial
             ],
             "cancelled": len(self.with_status(CANCELLED)),
+            "rerun": list(self.rerun),
+            "repaired": list(self.repaired),
         }
 
     def write(self, path: Path) -> Path:
-        """Write the report atomically."""
-        return write_json_atomic(Path(path), self.to_json())
+        """Write the report atomically (an OSError names the file)."""
+        return write_json_named(Path(path), self.to_json())
 
 
 def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], started: float) -> Path:
@@ -200,7 +209,17 @@ def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], star
         "cached": sum(t["status"] == CACHED for t in tasks),
         "tasks": tasks,
     }
-    return write_json_atomic(work_dir / MANIFEST_NAME, doc)
+    return write_json_named(work_dir / MANIFEST_NAME, doc)
+
+
+def write_json_named(path: Path, doc: dict) -> Path:
+    """:func:`monorec.files.write_json_atomic`, with the file named in an OSError (a full disk)."""
+    try:
+        return write_json_atomic(path, doc)
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
 
 
 def run_status(outcomes: Iterable[Outcome], interrupted: bool = False) -> str:

@@ -14,6 +14,7 @@ and saved into the cache under the run's work-directory lock, so a later
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
@@ -23,7 +24,7 @@ from datagen.masks.pipeline import mask_specs
 from datagen.masks.stage_results import load_depth
 from datagen.run_resources import run_context
 from datagen.stages.types import DepthMaps
-from workflows.cache import work_dir_lock
+from workflows.cache import CorruptCacheEntry, remove_entry, verify_entry, work_dir_lock
 from workflows.engine import DEFAULT_WORK_DIR
 from workflows.fingerprint import files_fingerprint
 from workflows.graph import Task, build_graph
@@ -75,6 +76,19 @@ class StaticDepth:
         self.sequence = reader.name
         self.tasks: dict[int, Task] = {t.id.frame: t for t in graph}
         self.counts = DepthCounts()
+        for frame, task in self.tasks.items():
+            if task.state == CACHED:
+                self.tasks[frame] = self._unless_corrupt(task)
+
+    @staticmethod
+    def _unless_corrupt(task: Task) -> Task:
+        # As the engine does: a truncated or damaged entry counts as missing and is computed again.
+        try:
+            verify_entry(task.path)
+        except CorruptCacheEntry:
+            remove_entry(task.path)
+            return dataclasses.replace(task, state=PENDING)
+        return task
 
     def _sources(self, spec: StageSpec, sequence: str, frame: int) -> str:
         # The fingerprint the engine puts into frame-stage keys (workflows.engine.run_stages).

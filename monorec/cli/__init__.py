@@ -13,12 +13,14 @@ from __future__ import annotations
 import argparse
 from typing import Optional, Sequence
 
-from monorec.cli import evaluate, pointcloud, predict, train
 from monorec.cli.common import run_guarded
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``monorec`` argument parser with every subcommand registered."""
+    # Imported here: ``datagen`` imports monorec.cli.common, and must not load torch with it.
+    from monorec.cli import evaluate, pointcloud, predict, train
+
     parser = argparse.ArgumentParser(prog="monorec", description="Train, run and evaluate MonoRec on HDF5 shards.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     train.register(sub)

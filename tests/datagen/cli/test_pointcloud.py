@@ -19,7 +19,7 @@ from datagen.cloud.record import read_record
 from datagen.masks import outputs
 from datagen.masks.out_lock import hold_out_lock
 from datagen.masks.run_config import record_config, recorded_config, run_config_path
-from monorec.files import TEMP_FILE
+from monorec.files import TEMP_FILE, sha256_file
 
 
 @pytest.fixture
@@ -49,6 +49,9 @@ def test_cloud_from_the_cached_static_depth(small_synth, out, tmp_path, capsys):
     assert record["points"] == count(tmp_path / "c.ply") and record["frame_count"] == frames
     assert record["preview"] == str((tmp_path / "c.png").resolve())
     assert not [p for p in tmp_path.iterdir() if TEMP_FILE.match(p.name)]
+    recorded = json.loads((out / "record.json").read_text())["files"]  # OUT's record lists what it wrote there
+    assert recorded["pointcloud.json"]["sha256"] == sha256_file(out / "pointcloud.json")
+    assert recorded["report.html"]["sha256"] == sha256_file(out / "report.html") and "c.ply" not in recorded
     # The same command gives the same bytes.
     assert pointcloud(small_synth, out, tmp_path / "again.ply") == 0
     assert (tmp_path / "c.ply").read_bytes() == (tmp_path / "again.ply").read_bytes()
@@ -63,6 +66,11 @@ def test_missing_cache_entry_is_recomputed_and_cached(small_synth, out, tmp_path
     assert "1 computed" in capsys.readouterr().out
     assert depth_files[0].is_file()  # saved where build-masks looks for it
     assert (tmp_path / "before.ply").read_bytes() == (tmp_path / "after.ply").read_bytes()
+    # A truncated entry counts as missing too (its checksum no longer matches).
+    depth_files[0].write_bytes(depth_files[0].read_bytes()[:100])
+    assert pointcloud(small_synth, out, tmp_path / "repaired.ply") == 0
+    assert "1 computed" in capsys.readouterr().out
+    assert (tmp_path / "before.ply").read_bytes() == (tmp_path / "repaired.ply").read_bytes()
 
 
 def test_cache_found_where_the_recorded_work_dir_put_it(small_synth, out, tmp_path, capsys):
