@@ -61,7 +61,7 @@ CASES = {
         "perceptual.vgg16.random_weights=true",
     ],
 }
-STAGES = ("instances", "depth", "moving", "match", "export")
+STAGES = ("instances", "depth", "moving", "match", "export", "index")
 DEPTH_GOAL = 0.25  # new / old classical depth, s/frame (issue 12)
 PIPELINE_GOAL = 0.4  # whole-pipeline s/frame over the official cost volume
 
@@ -175,7 +175,7 @@ def measure(dataset: Path, cases: list[str], repeats: int, threads: int, tmp: Pa
 def print_table(rows, threads: int, frames: int, repeats: int) -> None:
     print(
         f"\nbuild-masks on the CPU (workflow.threads={threads}), {frames} frames of {SIZE[1]}x{SIZE[0]}, "
-        f"{repeats} repeats; seconds per frame (median; export: per sequence)"
+        f"{repeats} repeats; seconds per frame (median; index: per sequence)"
     )
     head = f"{'case':<20}" + "".join(f"{s:>10}" for s in STAGES) + f"{'frames/s':>10}   setup s (first task)"
     print(head)
