@@ -25,8 +25,8 @@ def _flip_where(x: torch.Tensor, flags: torch.Tensor) -> torch.Tensor:
 class DepthAugmentation:
     """Random per-sample horizontal flips, undone on the outputs."""
 
-    APPLY_KEYS = ("keyframe", "cost_volume", "mvobj_mask")
-    REVERT_KEYS = ("keyframe", "cost_volume", "cv_mask", "mvobj_mask")
+    APPLY_KEYS = ("keyframe", "cost_volume", "mvobj_mask", "mvobj_ignore")
+    REVERT_KEYS = ("keyframe", "cost_volume", "cv_mask", "mvobj_mask", "mvobj_ignore")
 
     def __init__(self) -> None:
         self.flags: torch.Tensor | None = None
@@ -54,7 +54,7 @@ class DepthAugmentation:
 class MaskAugmentation:
     """Random per-sample resized crop and horizontal flip of images, volumes and mask."""
 
-    KEYS = ("keyframe", "stereoframe", "mvobj_mask", "cost_volume")
+    KEYS = ("keyframe", "stereoframe", "mvobj_mask", "mvobj_ignore", "cost_volume")
     LIST_KEYS = ("frames", "single_frame_cvs")
 
     def __init__(self, scale=(0.8, 1.0), ratio=(1.9, 2.1)) -> None:
@@ -72,6 +72,8 @@ class MaskAugmentation:
             if key in out:
                 out[key] = [warp(x) for x in out[key]]
         out["mvobj_mask"] = (out["mvobj_mask"] > 0.5).to(torch.float32)
+        if "mvobj_ignore" in out:
+            out["mvobj_ignore"] = (out["mvobj_ignore"] > 0.5).to(torch.float32)
         out["target"] = out["mvobj_mask"]
 
     def revert(self, out: dict) -> None:

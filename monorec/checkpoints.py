@@ -195,8 +195,9 @@ def save_checkpoint(
         "config": config,
         **(extra or {}),
     }
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        # Through a Python file, so a full disk raises OSError(ENOSPC) (a path gives torch's bare RuntimeError).
+        torch.save(state, handle)
     return Path(path)
 
 

@@ -1,19 +1,17 @@
-"""Training samples from HDF5 shards: the manifest contract and :class:`ShardDataset`.
-
-``datagen build-shards`` writes a folder of ``shard-NNNNN.h5`` files and a
-``manifest.json`` (layout in docs/shards.md). This module is the *reading*
-side of that contract and owns its names and schema version, so the trainer
-needs nothing from ``datagen`` (``monorec`` imports neither ``datagen`` nor
-``workflows``); the writer imports the names from here.
+"""Training samples from HDF5 shards: :class:`ShardDataset`.
 
 :class:`ShardDataset` returns exactly what the official MonoRec KITTI loader
 returns (same keys, dtypes and shapes), so a MonoRec trainer consumes it
-unchanged.
+unchanged; with ``images="uint8"`` the images stay uint8 and
+:func:`to_network` converts a batch wherever it is, to the same bits.
+
+This module also re-exports the shard contract (:mod:`monorec.shard_format`:
+names, schema version, manifest checks) and the network conversion
+(:mod:`monorec.network_input`), the names the writer and other readers use.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from pathlib import Path
@@ -25,135 +23,68 @@ import torch
 from torch.utils.data import Dataset
 
 from monorec.frames import frame_offsets
-
-# ------------------------------------------------------------------ the contract
-
-SHARD_SCHEMA_VERSION = 1  # bump when a reader of the old version would misread new files
-MANIFEST_NAME = "manifest.json"
-SHARD_PATTERN = "shard-{index:05d}.h5"
-SHARD_GLOB = "shard-*.h5"
-
-# Per-sample datasets of a shard; the first axis is the sample index.
-IMAGES = "images"  # (N, V, H, W, 3) uint8: views in manifest order (keyframe, temporal frames, stereo)
-POSES = "poses"  # (N, V, 4, 4) float32 camera-to-world, same view order
-INTRINSICS = "intrinsics"  # (N, 4, 4) float32, pixels of the target image (shared by all views)
-SPARSE_DEPTH = "sparse_depth"  # (N, H, W) float32 DVSO inverse depth, 1/m, 0 = unknown
-GT_DEPTH = "gt_depth"  # (N, H, W) float32 LiDAR/GT inverse depth, 1/m, 0 = unknown
-MVOBJ_MASK = "mvobj_mask"  # (N, H, W) uint8 0/1 auxiliary moving-object mask
-MOVING = "moving"  # (N,) uint8 0/1: the frame has a moving object (index_mask.json)
-MOVING_PIXELS = "moving_pixels"  # (N,) int64 mask pixels set
-FRAME_ID = "frame_id"  # (N,) int64 keyframe id
-SEQUENCE_INDEX = "sequence_index"  # (N,) int32 index into the manifest's sequence list
-HAS_SPARSE = "has_sparse_depth"  # (N,) uint8 0/1: the keyframe had a DVSO file
-HAS_GT = "has_gt_depth"  # (N,) uint8 0/1: the keyframe had a GT depth file
-SAMPLE_SHA256 = "sample_sha256"  # (N,) S64: hex SHA-256 of the sample's other arrays
-
-KEYFRAME_VIEW = "keyframe"
-STEREO_VIEW = "stereo"
-
-# Official normalisation of images: uint8 / 255 - 0.5 in [-0.5, 0.5].
-PIXEL_SCALE = 255.0
-PIXEL_SHIFT = 0.5
-# Official colour augmentation (ColorJitterMulti in the official loader).
-COLOR_JITTER = {"brightness": 0.2, "contrast": 0.2, "saturation": 0.2, "hue": 0.1}
-
-
-class ShardError(ValueError):
-    """A manifest or shard that cannot be read as this version's layout; names the file."""
-
-    def __init__(self, message: str, path: Union[str, Path]):
-        self.path = Path(path)
-        super().__init__(f"{path}: {message}")
-
-
-def view_name(offset: int) -> str:
-    """Name of the temporal view at ``offset`` (``frame-1``, ``frame+1``)."""
-    return f"frame{offset:+d}"
-
-
-def sequence_ids(names: list[str]) -> list[int]:
-    """The ``sequence`` value of each name: ``int(name)`` if numeric, else its index.
-
-    NOTE: the official loader uses ``int(name)``; docs/design.md maps names that are
-    not numbers to their position in the manifest's sequence list.
-    """
-    return [int(n) if n.isdigit() else i for i, n in enumerate(names)]
-
-
-def load_manifest(path: Union[str, Path]) -> dict:
-    """Read and check ``manifest.json`` (the file, or the shard folder holding it).
-
-    Raises:
-        FileNotFoundError: no manifest there (message names the file).
-        ShardError: not valid JSON, missing keys, or a newer schema version.
-    """
-    path = Path(path)
-    if path.is_dir():
-        path = path / MANIFEST_NAME
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no shard manifest (run `datagen build-shards` to make one)") from None
-    except OSError as exc:
-        raise ShardError(f"cannot read the manifest: {exc.strerror or exc}", path) from None
-    try:
-        manifest = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ShardError(f"the manifest is not valid JSON: {exc}", path) from None
-    if not isinstance(manifest, dict):
-        raise ShardError("the manifest is not a JSON object", path)
-    version = manifest.get("schema_version")
-    if not isinstance(version, int):
-        raise ShardError("the manifest has no integer schema_version", path)
-    if version > SHARD_SCHEMA_VERSION:
-        raise ShardError(
-            f"schema version {version} is newer than this version reads ({SHARD_SCHEMA_VERSION}); "
-            "upgrade monorec-datagen or rebuild the shards",
-            path,
-        )
-    for key in ("layout", "shards", "samples", "sequences"):
-        if key not in manifest:
-            raise ShardError(f"the manifest has no '{key}' entry", path)
-    layout = manifest["layout"]
-    for key in ("target_size", "views", "frame_offsets", "dilation", "datasets"):
-        if key not in layout:
-            raise ShardError(f"the manifest's layout has no '{key}' entry", path)
-    return manifest
-
-
-def check_shard_file(handle: h5py.File, path: Union[str, Path], count: int, datasets: dict) -> None:
-    """Check a shard's schema version and dataset shapes and dtypes against the manifest.
-
-    Args:
-        handle: the open shard.
-        count: samples the manifest lists for it.
-        datasets: ``manifest["layout"]["datasets"]``: name -> ``{"shape": per-sample shape, "dtype": str}``.
-
-    Raises:
-        ShardError: naming the shard file and the first dataset that differs.
-    """
-    version = handle.attrs.get("schema_version")
-    if version is None:
-        raise ShardError("not a shard: no schema_version attribute", path)
-    if int(version) > SHARD_SCHEMA_VERSION:
-        raise ShardError(
-            f"shard schema version {int(version)} is newer than this version reads ({SHARD_SCHEMA_VERSION})", path
-        )
-    for name, spec in datasets.items():
-        if name not in handle:
-            raise ShardError(f"dataset '{name}' is missing", path)
-        dset = handle[name]
-        want = (count, *spec["shape"])
-        if tuple(dset.shape) != want:
-            raise ShardError(f"dataset '{name}' has shape {tuple(dset.shape)}, the manifest says {want}", path)
-        if np.dtype(dset.dtype) != np.dtype(spec["dtype"]):
-            raise ShardError(f"dataset '{name}' has dtype {dset.dtype}, the manifest says {spec['dtype']}", path)
-
-
-# ------------------------------------------------------------------ the Dataset
+from monorec.network_input import (  # noqa: F401 - re-exported
+    COLOR_JITTER,
+    IMAGE_KEYS,
+    PIXEL_SCALE,
+    PIXEL_SHIFT,
+    SampleColorJitter,
+    images_to_network,
+    to_network,
+    uint8_to_float,
+)
+from monorec.shard_format import (  # noqa: F401 - re-exported: the contract's names
+    CHANNELS_FIRST,
+    CHANNELS_LAST,
+    FLETCHER32,
+    FRAME_ID,
+    GT_DEPTH,
+    HAS_GT,
+    HAS_SPARSE,
+    IMAGES,
+    INTRINSICS,
+    KEYFRAME_VIEW,
+    MANIFEST_NAME,
+    MOVING,
+    MOVING_PIXELS,
+    MVOBJ_IGNORE,
+    MVOBJ_MASK,
+    NO_CHUNK_CHECKSUM,
+    POSES,
+    SAMPLE_SHA256,
+    SEQUENCE_INDEX,
+    SHARD_GLOB,
+    SHARD_PATTERN,
+    SHARD_SCHEMA_VERSION,
+    SPARSE_DEPTH,
+    STEREO_VIEW,
+    ShardError,
+    check_shard_file,
+    check_shard_sizes,
+    chunk_checksum,
+    image_axes,
+    load_manifest,
+    sample_checksum,
+    sequence_ids,
+    view_name,
+)
 
 Sample = dict[str, Any]
 Target = Literal["sparse", "gt"]
+ImagesAs = Literal["float", "uint8"]
+MAX_DEFAULT_WORKERS = 4
+# Per-sample datasets read one sample at a time (one chunk each); the others are read whole when a shard opens.
+LARGE_DATASETS = (IMAGES, SPARSE_DEPTH, GT_DEPTH, MVOBJ_MASK, MVOBJ_IGNORE)
+TARGET_DATASET = {"sparse": SPARSE_DEPTH, "gt": GT_DEPTH}
+
+
+def default_loader_workers(limit: int = MAX_DEFAULT_WORKERS) -> int:
+    """DataLoader workers by default: the CPUs this process may use, at most ``limit`` (and at least 1)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(limit, cpus))
 
 
 class ShardDataset(Dataset):
@@ -161,14 +92,20 @@ class ShardDataset(Dataset):
 
     ``__getitem__`` returns ``(sample, target)`` as the official KITTI loader:
 
-    - ``keyframe``: (3, H, W) float32, ``uint8/255 - 0.5``;
+    - ``keyframe``: (3, H, W) float32, ``uint8/255 - 0.5`` (uint8 with ``images="uint8"``);
       ``keyframe_pose`` (4, 4) float32 camera-to-world; ``keyframe_intrinsics`` (4, 4) float32;
     - ``frames``, ``poses``, ``intrinsics``: lists of ``frame_count`` such tensors
       (offsets ``-(F//2)*d .. (F+1)//2*d``, no 0, as the official loader);
     - ``sequence``, ``image_id``: (1,) int32 (see :func:`sequence_ids`);
     - with ``return_stereo``: ``stereoframe`` (3, H, W), ``stereoframe_pose``, ``stereoframe_intrinsics``;
     - with ``return_mvobj_mask``: ``mvobj_mask`` (1, H, W) float32 0/1;
+    - with the ignore mask: ``mvobj_ignore`` (1, H, W) float32 0/1, the pixels of undecided instances;
     - ``target``: (1, H, W) float32 inverse depth (1/m), 0 where unknown.
+
+    Every read is checked: schema 2 shards carry HDF5's per-chunk
+    ``fletcher32`` checksum (HDF5 verifies each chunk it reads), schema 1
+    shards are checked against the stored per-sample SHA-256 (``check_reads``).
+    A damaged sample raises :class:`ShardError` naming the shard and the sample.
 
     HDF5 files are opened lazily in the process that reads them, and reopened
     when the process id changes, so handles never cross a fork; the object
@@ -181,13 +118,22 @@ class ShardDataset(Dataset):
         return_stereo: add the stereo frame (shards from a monocular dataset have none).
         return_mvobj_mask: add the auxiliary mask (shards built with ``--no-masks`` have none).
         only_moving: keep only samples whose mask is non-empty (from the manifest).
-        target: ``"sparse"``: DVSO inverse depth where present, else GT (the
-            official rule with ``dso_depth`` and ``lidar_depth``); ``"gt"``: GT only.
+        target: ``"sparse"``: DVSO inverse depth only, 0 where DVSO has no value
+            (the paper trains without LiDAR; official ``dso_depth: true,
+            lidar_depth: false``); ``"gt"``: LiDAR / GT only (validation, evaluation).
         transform: optional ``f(sample, target) -> (sample, target)`` applied last.
         color_augmentation: the official colour jitter (brightness, contrast and
-            saturation 0.2, hue 0.1), one draw per sample applied to all its images.
+            saturation 0.2, hue 0.1), one draw per sample applied to all its
+            images, on the uint8 pixels (before either image format).
         check_shards: open every shard once at construction (then close it) to
             check its schema and shapes, so bad files fail here and not in a worker.
+        images: ``"float"``: the official float32 images; ``"uint8"``: (3, H, W)
+            uint8 images, everything else unchanged; :func:`to_network` turns a
+            batch of them into the float images, bit for bit.
+        return_mvobj_ignore: add ``mvobj_ignore``: None = when the shards carry
+            it and masks are returned; True = required; False = never.
+        check_reads: check schema 1 samples against their stored SHA-256
+            (schema 2 chunks are always checked by HDF5).
     """
 
     def __init__(
@@ -201,6 +147,9 @@ class ShardDataset(Dataset):
         transform: Optional[Callable[[Sample, torch.Tensor], tuple[Sample, torch.Tensor]]] = None,
         color_augmentation: bool = False,
         check_shards: bool = True,
+        images: ImagesAs = "float",
+        return_mvobj_ignore: Optional[bool] = None,
+        check_reads: bool = True,
     ):
         path = Path(path)
         self.root = path if path.is_dir() else path.parent
@@ -210,9 +159,14 @@ class ShardDataset(Dataset):
         self.target_size = tuple(layout["target_size"])
         self.views: list[str] = list(layout["views"])
         self.datasets: dict = layout["datasets"]
-        if target not in ("sparse", "gt"):
+        self.channels_first = image_axes(layout) == CHANNELS_FIRST
+        self.verify_samples = check_reads and chunk_checksum(layout) == NO_CHUNK_CHECKSUM
+        if target not in TARGET_DATASET:
             raise ValueError(f"target must be 'sparse' or 'gt', got {target!r}")
+        if images not in ("float", "uint8"):
+            raise ValueError(f"images must be 'float' or 'uint8', got {images!r}")
         self.target = target
+        self.images = images
         self.return_stereo = return_stereo
         self.return_mvobj_mask = return_mvobj_mask
         self.transform = transform
@@ -227,12 +181,19 @@ class ShardDataset(Dataset):
             raise ShardError(
                 "the shards were built without masks (--no-masks); pass return_mvobj_mask=False", self.manifest_path
             )
-        if target == "gt" and GT_DEPTH not in self.datasets:
-            warnings.warn(f"{self.manifest_path}: the shards hold no GT depth; every target is all zeros", stacklevel=2)
-        if SPARSE_DEPTH not in self.datasets and GT_DEPTH not in self.datasets:
-            warnings.warn(
-                f"{self.manifest_path}: the shards hold no depth targets; every target is all zeros", stacklevel=2
+        has_ignore = MVOBJ_IGNORE in self.datasets
+        if return_mvobj_ignore and not has_ignore:
+            raise ShardError(
+                "the shards carry no mvobj_ignore (build the masks with export.ignore_mask: true, then the shards)",
+                self.manifest_path,
             )
+        self.return_mvobj_ignore = has_ignore and (
+            return_mvobj_ignore if return_mvobj_ignore is not None else return_mvobj_mask
+        )
+        self._target_name = TARGET_DATASET[target]
+        if self._target_name not in self.datasets:
+            what = "DVSO depth (the sparse target is DVSO only)" if target == "sparse" else "GT depth"
+            warnings.warn(f"{self.manifest_path}: the shards hold no {what}; every target is all zeros", stacklevel=2)
 
         self.shard_paths = [self.root / s["file"] for s in manifest["shards"]]
         self.shard_counts = [int(s["samples"]) for s in manifest["shards"]]
@@ -244,6 +205,7 @@ class ShardDataset(Dataset):
         self.sequence_names = names
         self._sequence_ids = sequence_ids(names)
         self.samples: list[dict] = manifest["samples"]
+        self.targets_summary: dict = manifest.get("targets", {})
         index = []
         for s in self.samples:
             if only_moving and int(s["moving_pixels"]) <= 0:
@@ -265,7 +227,7 @@ class ShardDataset(Dataset):
         self._pid: Optional[int] = None
         self._open: dict[int, dict] = {}
         self._inherited: list[dict] = []
-        self._jitter = None
+        self._jitter: Optional[SampleColorJitter] = None
 
     # -------------------------------------------------------------- selection
 
@@ -293,6 +255,13 @@ class ShardDataset(Dataset):
                 moving += int(rec["moving_pixels"])
                 total += int(rec["image_pixels"])
         return moving / total if total else 0.0
+
+    @property
+    def sparse_depth_samples(self) -> int:
+        """Samples whose keyframe had DVSO depth (0: the ``sparse`` target is all zeros)."""
+        if SPARSE_DEPTH not in self.datasets:
+            return 0
+        return sum(bool(s.get("has_sparse_depth", True)) for s in self.samples)
 
     def __len__(self) -> int:
         return len(self._index)
@@ -325,13 +294,15 @@ class ShardDataset(Dataset):
             except OSError as exc:
                 raise ShardError(f"cannot open the shard: {exc}", path) from None
             check_shard_file(handle, path, self.shard_counts[shard], self.datasets)
-            entry = {"file": handle, "path": path}
-            for name in (IMAGES, SPARSE_DEPTH, GT_DEPTH, MVOBJ_MASK):
-                if name in self.datasets:
-                    entry[name] = handle[name]
-            # Small per-sample arrays are read once (a few kB per shard).
-            for name in (POSES, INTRINSICS, FRAME_ID, SEQUENCE_INDEX):
-                entry[name] = handle[name][()]
+            entry = {"file": handle, "path": path, "small": {}}
+            try:
+                for name in self.datasets:
+                    if name in LARGE_DATASETS:
+                        entry[name] = handle[name]
+                    else:  # small per-sample arrays are read once (a few kB per shard)
+                        entry["small"][name] = handle[name][()]
+            except OSError as exc:
+                raise ShardError(f"cannot read the per-sample arrays ({exc}): the shard is damaged", path) from None
             self._open[shard] = entry
         return entry
 
@@ -344,21 +315,31 @@ class ShardDataset(Dataset):
             raise IndexError(f"sample {item} out of range (dataset has {len(self)})")
         shard, i = self._index[item]
         entry = self._shard(shard)
+        small = entry["small"]
         try:
-            images = torch.from_numpy(entry[IMAGES][i])  # (V, H, W, 3) uint8
-            depth = {name: entry[name][i] for name in (SPARSE_DEPTH, GT_DEPTH) if name in entry}
+            raw = entry[IMAGES][i]  # (V, 3, H, W) uint8; schema 1: (V, H, W, 3)
+            depth = entry[self._target_name][i] if self._target_name in entry else None
             mask = entry[MVOBJ_MASK][i] if self.return_mvobj_mask else None
+            ignore = entry[MVOBJ_IGNORE][i] if self.return_mvobj_ignore else None
+            if self.verify_samples:
+                self._verify(entry, i, {IMAGES: raw, self._target_name: depth, MVOBJ_MASK: mask})
         except OSError as exc:
-            raise ShardError(f"cannot read sample {i}: {exc}", entry["path"]) from None
+            raise ShardError(
+                f"sample {i} ({self._describe(small, i)}) cannot be read ({exc}): the shard is damaged; "
+                "`datagen verify` lists its bad samples, `datagen build-shards` rebuilds it",
+                entry["path"],
+            ) from None
 
-        images = images.permute(0, 3, 1, 2)  # (V, 3, H, W)
+        images = torch.from_numpy(raw)
+        if not self.channels_first:
+            images = images.permute(0, 3, 1, 2).contiguous()  # schema 1 -> (V, 3, H, W)
         if self.color_augmentation:
             images = self._augment(images)
-        # One strided copy into a contiguous float32 (V, 3, H, W), then in place: the official x/255 - 0.5.
-        images = images.to(torch.float32, memory_format=torch.contiguous_format).div_(PIXEL_SCALE).sub_(PIXEL_SHIFT)
+        if self.images == "float":
+            images = uint8_to_float(images)
         # Copies: the per-shard arrays are cached, a caller's in-place edit must not reach them.
-        poses = torch.from_numpy(entry[POSES][i].copy())
-        intrinsics = torch.from_numpy(entry[INTRINSICS][i].copy())
+        poses = torch.from_numpy(small[POSES][i].copy())
+        intrinsics = torch.from_numpy(small[INTRINSICS][i].copy())
 
         key = self.views.index(KEYFRAME_VIEW)
         sample: Sample = {
@@ -368,8 +349,8 @@ class ShardDataset(Dataset):
             "frames": [images[v] for v in self._frame_views],
             "poses": [poses[v] for v in self._frame_views],
             "intrinsics": [intrinsics for _ in self._frame_views],
-            "sequence": torch.tensor([self._sequence_ids[int(entry[SEQUENCE_INDEX][i])]], dtype=torch.int32),
-            "image_id": torch.tensor([int(entry[FRAME_ID][i])], dtype=torch.int32),
+            "sequence": torch.tensor([self._sequence_ids[int(small[SEQUENCE_INDEX][i])]], dtype=torch.int32),
+            "image_id": torch.tensor([int(small[FRAME_ID][i])], dtype=torch.int32),
         }
         if self.return_stereo:
             s = self.views.index(STEREO_VIEW)
@@ -378,41 +359,36 @@ class ShardDataset(Dataset):
             sample["stereoframe_intrinsics"] = intrinsics
         if mask is not None:
             sample["mvobj_mask"] = torch.from_numpy(mask.astype(np.float32))[None]
-        target = torch.from_numpy(self._target(depth))[None]
+        if ignore is not None:
+            sample["mvobj_ignore"] = torch.from_numpy(ignore.astype(np.float32))[None]
+        target = torch.from_numpy(depth if depth is not None else np.zeros(self.target_size, np.float32))[None]
         if self.transform is not None:
             sample, target = self.transform(sample, target)
         return sample, target
 
-    def _target(self, depth: dict[str, np.ndarray]) -> np.ndarray:
-        """(H, W) float32 inverse depth: the official DVSO-else-LiDAR rule, or GT only."""
-        gt = depth.get(GT_DEPTH)
-        if self.target == "gt":
-            return gt if gt is not None else np.zeros(self.target_size, np.float32)
-        sparse = depth.get(SPARSE_DEPTH)
-        if sparse is None:
-            return gt if gt is not None else np.zeros(self.target_size, np.float32)
-        if gt is None:
-            return sparse
-        return np.where(sparse == 0, gt, sparse).astype(np.float32)
+    def _describe(self, small: dict, i: int) -> str:
+        """``sequence 00, frame 4`` of sample ``i`` of a shard (from its small arrays)."""
+        try:
+            return f"sequence {self.sequence_names[int(small[SEQUENCE_INDEX][i])]}, frame {int(small[FRAME_ID][i])}"
+        except (KeyError, IndexError):
+            return "unknown frame"
+
+    def _verify(self, entry: dict, i: int, read: dict) -> None:
+        """Schema 1: the sample's arrays must hash to its stored SHA-256 (reads what was not read yet)."""
+        arrays = {}
+        for name in self.datasets:
+            if name == SAMPLE_SHA256:
+                continue
+            if name in entry["small"]:
+                arrays[name] = entry["small"][name][i]
+            else:
+                arrays[name] = read[name] if read.get(name) is not None else entry[name][i]
+        stored = entry["small"][SAMPLE_SHA256][i].decode()
+        if sample_checksum(arrays) != stored:
+            raise OSError("its arrays do not match the SHA-256 stored for it")
 
     def _augment(self, images: torch.Tensor) -> torch.Tensor:
         """One colour-jitter draw applied to every (3, H, W) uint8 image of the sample."""
-        import torchvision.transforms.functional as TF
-        from torchvision.transforms import ColorJitter
-
         if self._jitter is None:
-            self._jitter = ColorJitter(**COLOR_JITTER)
-        j = self._jitter
-        order, b, c, s, h = j.get_params(j.brightness, j.contrast, j.saturation, j.hue)
-        ops = {
-            0: (TF.adjust_brightness, b),
-            1: (TF.adjust_contrast, c),
-            2: (TF.adjust_saturation, s),
-            3: (TF.adjust_hue, h),
-        }
-        out = images
-        for k in order.tolist():
-            fn, value = ops[k]
-            if value is not None:
-                out = fn(out, value)
-        return out
+            self._jitter = SampleColorJitter()
+        return self._jitter(images)

@@ -19,6 +19,7 @@ from torch.utils.data import DataLoader
 from monorec.data import ShardDataset, sequence_ids
 from monorec.metrics import DEPTH_METRICS, MASK_METRICS, MAX_DEPTH, depth_metrics
 from monorec.model import Mode
+from monorec.network_input import to_network
 from monorec.training.loop import to_device
 
 MASK_THRESHOLD = 0.5  # predicted and auxiliary masks are binarised with > this
@@ -90,7 +91,7 @@ def _batches(model: torch.nn.Module, dataset: ShardDataset, batch_size: int, num
     )
     with torch.no_grad():
         for sample, target in loader:
-            sample, target = to_device(sample, device), to_device(target, device)
+            sample, target = to_network(to_device(sample, device)), to_device(target, device)
             yield sample, target, model(sample)
 
 

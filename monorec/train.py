@@ -10,6 +10,7 @@ installed, ``tensorboard/``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 import sys
@@ -21,7 +22,15 @@ import torch
 from torch.utils.data import Subset
 
 from monorec.config import dump_yaml
-from monorec.data import MVOBJ_MASK, ShardDataset, load_manifest
+from monorec.data import (
+    MVOBJ_IGNORE,
+    MVOBJ_MASK,
+    ShardDataset,
+    check_shard_sizes,
+    default_loader_workers,
+    load_manifest,
+)
+from monorec.files import write_text_atomic
 from monorec.metrics import DEPTH_METRICS, MASK_METRICS
 from monorec.model import Mode, MonoRecModel
 from monorec.training import checkpointing
@@ -31,6 +40,7 @@ from monorec.training.logs import RunLogs
 from monorec.training.loop import Trainer, TrainResult, TrainState
 from monorec.training.schedule import build_optimizer, build_scheduler
 from monorec.training.stages import STAGES, TrainingStage
+from monorec.training.write_errors import naming
 
 PathLike = Union[str, Path]
 CONFIG_NAME = "config.yaml"
@@ -73,8 +83,30 @@ def _has_masks(path: PathLike) -> bool:
     return MVOBJ_MASK in load_manifest(path)["layout"]["datasets"]
 
 
+def check_targets(cfg: TrainConfig, spec: TrainingStage, train_set: ShardDataset, shards: PathLike) -> None:
+    """Refuse a stage whose loss uses the sparse target on shards without any DVSO depth (all-zero targets)."""
+    if spec.predicts_depth and cfg.data.target == "sparse" and train_set.sparse_depth_samples == 0:
+        raise TrainError(
+            f"{shards}: the shards hold no DVSO sparse depth, so every data.target=sparse target is all zeros "
+            "(the sparse target is DVSO only: the paper trains without LiDAR). Build the shards from a dataset "
+            "with image_depth_sparse/, or train on LiDAR / GT on purpose with --set data.target=gt"
+        )
+
+
+def _ignore_option(cfg: TrainConfig, spec: TrainingStage, shards: PathLike) -> bool:
+    """Whether the training set returns ``mvobj_ignore`` (``loss.ignore_undecided`` in a mask stage)."""
+    if not (cfg.loss.ignore_undecided and spec.uses_mask_loss):
+        return False
+    if MVOBJ_IGNORE not in load_manifest(shards)["layout"]["datasets"]:
+        raise TrainError(
+            f"{shards}: loss.ignore_undecided needs shards with mvobj_ignore: build the masks with "
+            "--set export.ignore_mask=true, then the shards"
+        )
+    return True
+
+
 def open_datasets(cfg: TrainConfig, spec: TrainingStage, shards: PathLike, val_shards: Optional[PathLike]):
-    """Training and validation :class:`ShardDataset` of a stage.
+    """Training and validation :class:`ShardDataset` of a stage (uint8 images: :func:`monorec.data.to_network`).
 
     Returns:
         ``(train_set, val_set or None, masks)``: ``masks`` is True when the set
@@ -91,18 +123,27 @@ def open_datasets(cfg: TrainConfig, spec: TrainingStage, shards: PathLike, val_s
         only_moving=d.only_moving,
         target=d.target,
         color_augmentation=d.color_augmentation,
+        images="uint8",
+        return_mvobj_ignore=_ignore_option(cfg, spec, shards),
     )
     if len(train_set) == 0:
         raise TrainError(
             f"{shards}: no training samples" + (" with a moving object (data.only_moving)" if d.only_moving else "")
         )
+    check_targets(cfg, spec, train_set, shards)
     predicts_mask = spec.mode != Mode.DEPTH
     if val_shards is None:
         return train_set, None, predicts_mask and spec.needs_masks
     # Masks are read for validation whenever the stage predicts one and the shards have them.
     masks = spec.needs_masks or (predicts_mask and _has_masks(val_shards))
     val_set = ShardDataset(
-        val_shards, frame_count=d.frame_count, return_stereo=stereo, return_mvobj_mask=masks, target=d.val_target
+        val_shards,
+        frame_count=d.frame_count,
+        return_stereo=stereo,
+        return_mvobj_mask=masks,
+        target=d.val_target,
+        images="uint8",
+        return_mvobj_ignore=_ignore_option(cfg, spec, val_shards) if masks else False,
     )
     if d.max_val_samples is not None and len(val_set) > d.max_val_samples:
         val_set = Subset(val_set, range(d.max_val_samples))
@@ -141,6 +182,7 @@ def train(
     val_shards: Optional[PathLike] = None,
     init: Optional[PathLike] = None,
     resume: Optional[PathLike] = None,
+    verify: bool = True,
     log: Callable[[str], None] = lambda text: print(text, file=sys.stderr),
 ) -> TrainResult:
     """Train one stage.
@@ -153,10 +195,14 @@ def train(
         init: the previous stage's checkpoint (default ``cfg.init_from``).
         resume: a checkpoint of this run to continue from (model, optimizer,
             schedule, epoch, step, generator states); ``init`` is then ignored.
+        verify: check before starting that every shard has the size its
+            manifest records (``--no-verify`` skips it); reads are checked
+            anyway (per-chunk checksums).
         log: where one-line messages go.
 
     Raises:
         TrainError, CheckpointError, monorec.data.ShardError: the run cannot start.
+        OSError: writing into ``out`` failed (e.g. disk full), naming the file.
     """
     spec = STAGES[cfg.stage]
     shards = shards if shards is not None else cfg.data.shards
@@ -167,6 +213,10 @@ def train(
     seed_everything(cfg.runtime.seed)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if verify:
+        for folder in (shards, val_shards):
+            if folder is not None:
+                check_shard_sizes(folder)
     train_set, val_set, mask_metrics = open_datasets(cfg, spec, shards, val_shards)
     ratio = moving_pixel_ratio(cfg, spec, train_set)
     check_monitor(cfg, spec, mask_metrics)
@@ -189,7 +239,9 @@ def train(
         state = _resume(Path(resume), cfg, model, optimizer, scheduler, scaler)
         logs.resume_at(state.epoch, state.step)
         log(f"resumed from {resume}: epoch {state.epoch} done, step {state.step}")
-    (out / CONFIG_NAME).write_text(dump_yaml(cfg))
+    with naming(out / CONFIG_NAME):
+        write_text_atomic(out / CONFIG_NAME, dump_yaml(cfg))
+    workers = cfg.data.num_workers if cfg.data.num_workers is not None else default_loader_workers()
     trainer = Trainer(
         model=model,
         spec=spec,
@@ -200,7 +252,7 @@ def train(
         scaler=scaler,
         train_set=train_set,
         val_set=val_set,
-        data=cfg.data,
+        data=dataclasses.replace(cfg.data, num_workers=workers),
         trainer=cfg.trainer,
         seed=cfg.runtime.seed,
         device=device,

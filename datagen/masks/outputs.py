@@ -41,6 +41,7 @@ LAYOUT_VERSION = 1
 AUX_SCHEMA_VERSION = 1
 SEQUENCES_DIR = "sequences"
 MASK_DIR = "mvobj_mask"  # the official loader's folder name
+IGNORE_DIR = "mvobj_ignore"  # pixels of undecided instances (export.ignore_mask), beside MASK_DIR
 INDEX_MASK_NAME = "index_mask"  # use_index_mask=("index_mask",) reads index_mask.json
 AUX_DIR = "aux"
 SUMMARY_FILE = "summary.json"
@@ -69,6 +70,11 @@ def _frame_name(frame_id: int, suffix: str) -> str:
 def mask_path(out: PathLike, sequence: str, frame_id: int) -> Path:
     """``OUT/sequences/<seq>/mvobj_mask/<frame:06d>.npy``."""
     return sequence_dir(out, sequence) / MASK_DIR / _frame_name(frame_id, ".npy")
+
+
+def ignore_path(out: PathLike, sequence: str, frame_id: int) -> Path:
+    """``OUT/sequences/<seq>/mvobj_ignore/<frame:06d>.npy``: (H, W) bool, the pixels of undecided instances."""
+    return sequence_dir(out, sequence) / IGNORE_DIR / _frame_name(frame_id, ".npy")
 
 
 def index_mask_path(out: PathLike, sequence: str) -> Path:

@@ -27,11 +27,11 @@ import h5py
 
 from datagen.config import DataConfig, PipelineConfig
 from datagen.errors import DatasetError
-from datagen.masks.outputs import index_mask_path, mask_path
+from datagen.masks.outputs import ignore_path, index_mask_path, mask_path
 from datagen.readers import SequenceReader, open_sequence, open_sequences
 from datagen.shards.layout import ShardLayout
 from datagen.shards.manifest import SampleRecord, ShardRecord, build_manifest, write_manifest
-from datagen.shards.masks import check_masks_exist, read_index_mask_or_none
+from datagen.shards.masks import check_masks_exist, has_ignore_masks, read_index_mask_or_none
 from datagen.shards.samples import SampleKey, build_sample, plan_samples, sample_inputs
 from datagen.shards.writer import WrittenShard, write_shard
 from monorec import data as contract
@@ -157,6 +157,7 @@ def plan_build(
     if masks is not None:
         masks = Path(masks).resolve()
         check_masks_exist(masks, ((s.sequence, s.frame_id) for s in samples))
+    ignore = masks is not None and has_ignore_masks(masks, ((s.sequence, s.frame_id) for s in samples))
     by_name = {r.name: r for r in readers}
     layout = ShardLayout(
         target_hw=tuple(data.target_size),
@@ -169,6 +170,7 @@ def plan_build(
         image_compression=config.shards.compression,
         target_compression=config.shards.target_compression,
         compression_level=config.shards.compression_level,
+        ignore=ignore,
     )
     per = config.shards.samples_per_shard
     names = tuple(r.name for r in readers)
@@ -213,6 +215,8 @@ def _shard_key(base: dict, chunk, readers: dict, layout: ShardLayout, masks: Opt
         paths = sample_inputs(reader, s.frame_id, layout)
         if masks is not None:
             paths += [mask_path(masks, s.sequence, s.frame_id), index_mask_path(masks, s.sequence)]
+        if layout.ignore:
+            paths.append(ignore_path(masks, s.sequence, s.frame_id))
         digest.update(f"{s.sequence}/{s.frame_id}|".encode())
         for p in paths:
             st = p.stat() if p.exists() else None

@@ -1,9 +1,11 @@
-"""What a shard holds: the datasets, their per-sample shapes, dtypes and filters.
+"""What a shard holds: the datasets, their per-sample shapes, dtypes, chunks and filters.
 
 The names and the schema version belong to the reading side
 (:mod:`monorec.data`); this module decides, for one build, which datasets
 exist and how they are stored (docs/shards.md gives the measurements behind
-the defaults).
+the defaults). Schema 2: images channel-first ``(V, 3, H, W)``, every dataset
+chunked with HDF5's ``fletcher32`` checksum (the large ones one sample per
+chunk, the small ones one chunk per shard).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ BASE_DTYPES = {
 }
 CHECKSUM_DTYPE = "S64"  # hex SHA-256
 RGB = 3
+# Per-sample (H, W) datasets: one sample per chunk, the target filter.
+LARGE = (contract.SPARSE_DEPTH, contract.GT_DEPTH, contract.MVOBJ_MASK, contract.MVOBJ_IGNORE)
 
 
 @dataclass(frozen=True)
@@ -45,6 +49,10 @@ class ShardLayout:
         image_compression: HDF5 filter of ``images``: ``none``, ``lzf`` or ``gzip``.
         target_compression: filter of depth targets and masks (mostly zeros).
         compression_level: gzip level for either.
+        ignore: the ignore masks of undecided instances are stored (``mvobj_ignore``).
+        fletcher32: every chunk carries HDF5's fletcher32 checksum, checked on
+            every read (False only to measure its cost: readers then check the
+            per-sample SHA-256).
     """
 
     target_hw: tuple[int, int]
@@ -57,6 +65,8 @@ class ShardLayout:
     image_compression: str = "none"
     target_compression: str = "gzip"
     compression_level: int = 1
+    ignore: bool = False
+    fletcher32: bool = True
 
     @property
     def views(self) -> list[str]:
@@ -69,7 +79,7 @@ class ShardLayout:
         h, w = self.target_hw
         v = len(self.views)
         shapes = {
-            contract.IMAGES: (v, h, w, RGB),
+            contract.IMAGES: (v, RGB, h, w),
             contract.POSES: (v, 4, 4),
             contract.INTRINSICS: (4, 4),
             contract.MOVING: (),
@@ -86,18 +96,28 @@ class ShardLayout:
             out[contract.GT_DEPTH] = ((h, w), np.float32)
         if self.masks:
             out[contract.MVOBJ_MASK] = ((h, w), np.uint8)
+        if self.ignore:
+            out[contract.MVOBJ_IGNORE] = ((h, w), np.uint8)
         return out
 
     def filter_of(self, name: str) -> dict[str, Any]:
-        """h5py ``create_dataset`` keyword arguments of the filter for ``name``."""
+        """h5py ``create_dataset`` keyword arguments of the filters for ``name`` (compression, checksum)."""
+        check = {"fletcher32": True} if self.fletcher32 else {}
         if name == contract.IMAGES:
-            return _filter(self.image_compression, self.compression_level)
-        if name in (contract.SPARSE_DEPTH, contract.GT_DEPTH, contract.MVOBJ_MASK):
-            return _filter(self.target_compression, self.compression_level)
-        return {}
+            return {**_filter(self.image_compression, self.compression_level), **check}
+        if name in LARGE:
+            return {**_filter(self.target_compression, self.compression_level), **check}
+        return check
+
+    def chunks_of(self, name: str, count: int, shape: tuple[int, ...]) -> Optional[tuple[int, ...]]:
+        """HDF5 chunk shape of ``name`` in a shard of ``count`` samples (None: contiguous)."""
+        per = chunk_samples(name)
+        if per:
+            return (per, *shape)
+        return (count, *shape) if self.fletcher32 else None  # a filter needs chunks: one for the shard
 
     def manifest_datasets(self) -> dict[str, dict]:
-        """``name -> {"shape", "dtype", "chunks", "compression"}`` for the manifest."""
+        """``name -> {"shape", "dtype", "chunk_samples", "compression", "checksum"}`` for the manifest."""
         out = {}
         for name, (shape, dtype) in self.sample_shapes().items():
             f = self.filter_of(name)
@@ -106,14 +126,21 @@ class ShardLayout:
                 "dtype": np.dtype(dtype).str,
                 "chunk_samples": chunk_samples(name),
                 "compression": _describe(f),
+                "checksum": self.chunk_checksum,
             }
         out[contract.SAMPLE_SHA256] = {
             "shape": [],
             "dtype": np.dtype(CHECKSUM_DTYPE).str,
             "chunk_samples": None,
             "compression": "none",
+            "checksum": self.chunk_checksum,
         }
         return out
+
+    @property
+    def chunk_checksum(self) -> str:
+        """The manifest's ``chunk_checksum``: ``fletcher32`` or ``none``."""
+        return contract.FLETCHER32 if self.fletcher32 else contract.NO_CHUNK_CHECKSUM
 
     def as_plain(self) -> dict:
         """The layout as JSON data for the manifest and the shard key."""
@@ -126,6 +153,9 @@ class ShardLayout:
             "masks": self.masks,
             "sparse_depth": self.sparse_depth,
             "gt_depth": self.gt_depth,
+            "ignore": self.ignore,
+            "image_axes": contract.CHANNELS_FIRST,
+            "chunk_checksum": self.chunk_checksum,
             "datasets": self.manifest_datasets(),
         }
 
@@ -133,10 +163,10 @@ class ShardLayout:
 def chunk_samples(name: str) -> Optional[int]:
     """Samples per HDF5 chunk: 1 for the large arrays (one chunk read per random sample).
 
-    The small per-sample arrays (poses, ids, flags) are stored contiguously:
-    the reader loads them whole when it opens a shard.
+    The small per-sample arrays (poses, ids, flags) are one chunk per shard
+    (:meth:`ShardLayout.chunks_of`): the reader loads them whole when it opens a shard.
     """
-    return 1 if name in (contract.IMAGES, contract.SPARSE_DEPTH, contract.GT_DEPTH, contract.MVOBJ_MASK) else None
+    return 1 if name in LARGE or name == contract.IMAGES else None
 
 
 def _filter(kind: str, level: int) -> dict[str, Any]:
@@ -150,7 +180,7 @@ def _filter(kind: str, level: int) -> dict[str, Any]:
 
 
 def _describe(f: dict[str, Any]) -> str:
-    if not f:
+    if "compression" not in f:
         return "none"
     if f["compression"] == "gzip":
         return f"gzip-{f['compression_opts']}"

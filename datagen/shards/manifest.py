@@ -73,9 +73,9 @@ def build_manifest(
     if n_sparse == 0 and n_gt == 0:
         note = "the dataset has neither sparse nor GT depth: every target is all zeros"
     elif n_sparse == 0:
-        note = "no DVSO sparse depth: the sparse target falls back to GT depth"
+        note = "no DVSO sparse depth: the sparse (training) target is all zeros; GT depth serves target 'gt' only"
     else:
-        note = "sparse target: DVSO inverse depth where present, else GT (official rule)"
+        note = "sparse target: DVSO inverse depth only (0 elsewhere, no LiDAR); gt target: LiDAR / GT only"
     return {
         "schema_version": contract.SHARD_SCHEMA_VERSION,
         "created_by": CREATED_BY,

@@ -3,6 +3,7 @@
 ```
 MASKS/sequences/<seq>/mvobj_mask/<frame:06d>.npy   (H, W) bool or 0/1, target size
 MASKS/sequences/<seq>/index_mask.json             {"169": true, ...}: frame has a moving object
+MASKS/sequences/<seq>/mvobj_ignore/<frame:06d>.npy (H, W) bool, optional (export.ignore_mask): undecided pixels
 ```
 Paths and file parsing are :mod:`datagen.masks.outputs`'s (the writer of this
 layout); here its errors become :class:`~datagen.errors.DatasetError` naming
@@ -44,6 +45,39 @@ def read_sample_mask(root: Path, sequence: str, frame_id: int, target_hw: tuple[
         raise DatasetError(str(exc)) from None  # outputs' message starts with the path
     if mask.shape != tuple(target_hw):
         raise DatasetError(f"mask has shape {mask.shape}, the target size is {tuple(target_hw)}", path)
+    return mask.astype(np.uint8)
+
+
+def has_ignore_masks(root: Path, frames: Iterable[tuple[str, int]]) -> bool:
+    """Whether the shards carry ``mvobj_ignore``: True when every frame has its ignore file.
+
+    Raises:
+        DatasetError: some frames have one and others not (naming the first
+            missing file): masks of one build come from one ``build-masks`` config.
+    """
+    frames = list(frames)
+    present = [outputs.ignore_path(root, s, f).is_file() for s, f in frames]
+    if not any(present):
+        return False
+    if not all(present):
+        s, f = frames[present.index(False)]
+        raise DatasetError(
+            f"no ignore mask for frame {f} of sequence {s} while other frames have one "
+            "(rebuild the masks of every sequence with the same export.ignore_mask)",
+            outputs.ignore_path(root, s, f),
+        )
+    return True
+
+
+def read_sample_ignore(root: Path, sequence: str, frame_id: int, target_hw: tuple[int, int]) -> np.ndarray:
+    """One ignore mask as (H, W) uint8 0/1; a wrong shape or non-binary values name the file."""
+    path = outputs.ignore_path(root, sequence, frame_id)
+    try:
+        mask = outputs.load_mask_file(path)
+    except (OSError, ValueError) as exc:
+        raise DatasetError(str(exc)) from None
+    if mask.shape != tuple(target_hw):
+        raise DatasetError(f"ignore mask has shape {mask.shape}, the target size is {tuple(target_hw)}", path)
     return mask.astype(np.uint8)
 
 

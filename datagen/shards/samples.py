@@ -2,13 +2,12 @@
 
 A keyframe is a sample only when all its temporal frames exist (as the
 official loader). A sample's arrays are exactly what the readers return:
-uint8 pixels at the target size, float32 poses and intrinsics, inverse-depth
-targets.
+uint8 pixels at the target size (stored channel-first, ``(V, 3, H, W)``),
+float32 poses and intrinsics, inverse-depth targets.
 """
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Optional, Sequence
@@ -17,8 +16,11 @@ import numpy as np
 
 from datagen.readers import SequenceReader
 from datagen.shards.layout import ShardLayout
-from datagen.shards.masks import read_sample_mask
+from datagen.shards.masks import read_sample_ignore, read_sample_mask
 from monorec import data as contract
+from monorec.shard_format import sample_checksum
+
+__all__ = ["SampleKey", "build_sample", "cast_to_layout", "plan_samples", "sample_checksum", "sample_keyframes"]
 
 
 @dataclass(frozen=True)
@@ -82,7 +84,7 @@ def build_sample(
         poses.append(key.stereo_pose)
     h, w = layout.target_hw
     arrays: dict[str, np.ndarray] = {
-        contract.IMAGES: np.stack(images),
+        contract.IMAGES: np.stack(images).transpose(0, 3, 1, 2),  # (V, H, W, 3) -> (V, 3, H, W)
         contract.POSES: np.stack(poses),
         contract.INTRINSICS: key.intrinsics,
         contract.FRAME_ID: np.asarray(frame_id),
@@ -104,6 +106,10 @@ def build_sample(
         moving = moving_flags.get(frame_id, pixels > 0) if moving_flags is not None else pixels > 0
     else:
         pixels, moving = 0, False
+    if layout.ignore:
+        if masks_root is None:
+            raise ValueError("the layout stores ignore masks but no mask folder was given")
+        arrays[contract.MVOBJ_IGNORE] = read_sample_ignore(masks_root, reader.name, frame_id, layout.target_hw)
     arrays[contract.MOVING_PIXELS] = np.asarray(pixels)
     arrays[contract.MOVING] = np.asarray(moving)
     return cast_to_layout(arrays, layout)
@@ -118,18 +124,3 @@ def cast_to_layout(arrays: Mapping[str, np.ndarray], layout: ShardLayout) -> dic
             raise ValueError(f"sample array {name} has shape {arr.shape}, the layout says {shape}")
         out[name] = arr
     return out
-
-
-def sample_checksum(arrays: Mapping[str, np.ndarray]) -> str:
-    """Hex SHA-256 of a sample's arrays: name, dtype, shape and bytes, names sorted.
-
-    The same function checks a sample read back from a shard (``datagen verify``).
-    """
-    digest = hashlib.sha256()
-    for name in sorted(arrays):
-        if name == contract.SAMPLE_SHA256:
-            continue
-        arr = np.asarray(arrays[name])
-        digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
-        digest.update(arr.tobytes(order="C"))
-    return digest.hexdigest()

@@ -120,6 +120,8 @@ def _verify_sample(h: h5py.File, names: list[str], rec: dict, sequences: list[st
     try:
         arrays = {n: np.asarray(h[n][i]) for n in names}
     except (OSError, ValueError) as exc:
+        if "filter" in str(exc):  # fletcher32 (schema 2) or a compressed chunk that does not inflate
+            return f"unreadable: a chunk fails its checksum or decompression (damaged bytes): {exc}"
         return f"unreadable: {exc}"
     if sample_checksum(arrays) != rec["sha256"]:
         return "checksum differs from the manifest"

@@ -16,7 +16,7 @@ from typing import Iterable, Mapping
 import h5py
 import numpy as np
 
-from datagen.shards.layout import CHECKSUM_DTYPE, ShardLayout, chunk_samples
+from datagen.shards.layout import CHECKSUM_DTYPE, ShardLayout
 from datagen.shards.samples import sample_checksum
 from monorec import data as contract
 from monorec.files import atomic_path, sha256_file
@@ -70,12 +70,11 @@ def write_shard(
                 h.attrs[key] = value if isinstance(value, (int, float, str)) else json.dumps(value, sort_keys=True)
             dsets = {}
             for name, (shape, dtype) in layout.sample_shapes().items():
-                per = chunk_samples(name)
                 dsets[name] = h.create_dataset(
                     name,
                     shape=(count, *shape),
                     dtype=dtype,
-                    chunks=(per, *shape) if per else None,
+                    chunks=layout.chunks_of(name, count, shape),
                     # No timestamps in object headers: the same samples give the same bytes.
                     track_times=False,
                     **layout.filter_of(name),
@@ -93,7 +92,9 @@ def write_shard(
             h.create_dataset(
                 contract.SAMPLE_SHA256,
                 data=np.array([c.encode() for c in checksums], dtype=CHECKSUM_DTYPE),
+                chunks=layout.chunks_of(contract.SAMPLE_SHA256, count, ()),
                 track_times=False,
+                **layout.filter_of(contract.SAMPLE_SHA256),
             )
         digest = sha256_file(tmp)
         size = tmp.stat().st_size

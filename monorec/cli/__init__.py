@@ -3,7 +3,8 @@
 ``monorec train --config configs/train/<stage>.yaml --shards SHARDS --out DIR``,
 ``monorec predict --checkpoint CKPT --shards SHARDS --out DIR``,
 ``monorec evaluate --checkpoint CKPT --shards SHARDS [--json FILE]``
-(docs/training.md). Exit codes: 0 done, 2 bad input (config, shards,
+(docs/training.md). Exit codes: 0 done, 1 a write failed (disk full, ...;
+the message names the file and errno), 2 bad input (config, shards,
 checkpoint; a message names it), 130 interrupted.
 """
 

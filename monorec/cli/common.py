@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 
+EXIT_FAILED = 1  # an OS error while writing (disk full, ...): the message names the file and errno
 EXIT_BAD_INPUT = 2  # bad config, shards, checkpoint or arguments
 EXIT_INTERRUPTED = 130
 DEVICES = ("auto", "cpu", "cuda")
@@ -21,13 +23,29 @@ def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--shards", type=Path, required=True, help="shard folder (manifest.json and shard-*.h5)")
     parser.add_argument("--batch-size", type=int, default=2, help="samples per forward pass (default 2, official)")
-    parser.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="DataLoader worker processes (default: the CPUs, at most 4)"
+    )
     parser.add_argument("--device", choices=DEVICES, default="auto", help="where the model runs (default auto)")
     parser.add_argument(
         "--trust-checkpoint",
         action="store_true",
         help="allow arbitrary pickled objects in the checkpoint (only for files you trust)",
     )
+
+
+def loader_workers(args: argparse.Namespace) -> int:
+    """``--workers``, or by default the CPUs this process may use, at most 4."""
+    from monorec.data import default_loader_workers
+
+    return args.workers if args.workers is not None else default_loader_workers()
+
+
+def describe_os_error(exc: OSError) -> str:
+    """``PATH: strerror (errno N, ENAME)`` for the message of a failed write."""
+    name = errno.errorcode.get(exc.errno, "?") if exc.errno is not None else "?"
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or exc} (errno {exc.errno}, {name})"
 
 
 def load_model(args: argparse.Namespace):
@@ -59,6 +77,9 @@ def run_guarded(func, args: argparse.Namespace) -> int:
     except (ConfigError, ShardError, TrainError, CheckpointError, CommandError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:  # disk full, quota, read-only folder: nothing partial is left under a final name
+        print(f"error: cannot write {describe_os_error(exc)}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -7,7 +7,7 @@ import json
 import math
 from pathlib import Path
 
-from monorec.cli.common import add_checkpoint_options, load_model
+from monorec.cli.common import add_checkpoint_options, load_model, loader_workers
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -50,8 +50,10 @@ def run(args: argparse.Namespace) -> int:
 
     model = load_model(args)
     masks = MVOBJ_MASK in load_manifest(args.shards)["layout"]["datasets"]
-    dataset = ShardDataset(args.shards, return_stereo=False, return_mvobj_mask=masks, target=args.target)
-    result = evaluate_model(model, dataset, args.batch_size, args.workers)
+    dataset = ShardDataset(
+        args.shards, return_stereo=False, return_mvobj_mask=masks, target=args.target, images="uint8"
+    )
+    result = evaluate_model(model, dataset, args.batch_size, loader_workers(args))
     print(format_table(result))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

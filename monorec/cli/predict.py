@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from monorec.cli.common import CommandError, add_checkpoint_options, load_model
+from monorec.cli.common import CommandError, add_checkpoint_options, load_model, loader_workers
 
 DEPTH_NPY, DEPTH_PNG = "{frame:06d}_depth.npy", "{frame:06d}_depth.png"
 MASK_NPY, MASK_PNG = "{frame:06d}_mask.npy", "{frame:06d}_mask.png"
@@ -33,10 +33,10 @@ def run(args: argparse.Namespace) -> int:
     from monorec.evaluation import predict
 
     model = load_model(args)
-    dataset = ShardDataset(args.shards, return_stereo=False, return_mvobj_mask=False, target="gt")
+    dataset = ShardDataset(args.shards, return_stereo=False, return_mvobj_mask=False, target="gt", images="uint8")
     written = 0
     try:
-        for p in predict(model, dataset, args.batch_size, args.workers):
+        for p in predict(model, dataset, args.batch_size, loader_workers(args)):
             folder = args.out / p.sequence
             folder.mkdir(parents=True, exist_ok=True)
             np.save(folder / DEPTH_NPY.format(frame=p.frame_id), p.depth)

@@ -28,6 +28,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="SECTION.KEY=VALUE",
         help="override one config value (repeatable), e.g. --set trainer.max_steps=10",
     )
+    p.add_argument(
+        "--no-verify",
+        action="store_true",
+        help="skip the start-up check that every shard has the size its manifest records",
+    )
     p.set_defaults(func=run)
 
 
@@ -36,7 +41,15 @@ def run(args: argparse.Namespace) -> int:
     from monorec.training.config import load_train_config
 
     cfg = load_train_config(args.config, args.overrides)
-    result = train(cfg, args.out, shards=args.shards, val_shards=args.val_shards, init=args.init, resume=args.resume)
+    result = train(
+        cfg,
+        args.out,
+        shards=args.shards,
+        val_shards=args.val_shards,
+        init=args.init,
+        resume=args.resume,
+        verify=not args.no_verify,
+    )
     print(f"stage         {cfg.stage}: {result.state.epoch} epochs, {result.state.step} steps")
     print(f"best          {result.best if result.best else 'none (no monitored value yet)'}")
     print(f"last          {result.last if result.last else 'none written'}")

@@ -11,7 +11,7 @@ summed over the scales (for logging).
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Optional, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -71,15 +71,33 @@ def depth_bootstrap_loss(
     return terms
 
 
-def mask_bootstrap_loss(mask: torch.Tensor, aux_mask: torch.Tensor, moving_pixel_ratio: float) -> Terms:
+def ignore_mask(source: dict, key: str, w: LossConfig) -> Optional[torch.Tensor]:
+    """The (B, 1, H, W) ignore mask the mask losses use: ``source[key]`` with ``loss.ignore_undecided``, else None.
+
+    Raises:
+        ValueError: ``ignore_undecided`` is on and the batch has no ignore mask.
+    """
+    if not w.ignore_undecided:
+        return None
+    if source.get(key) is None:
+        raise ValueError(
+            "loss.ignore_undecided needs mvobj_ignore in the samples (shards built from masks with export.ignore_mask)"
+        )
+    return source[key]
+
+
+def mask_bootstrap_loss(
+    mask: torch.Tensor, aux_mask: torch.Tensor, moving_pixel_ratio: float, ignore: Optional[torch.Tensor] = None
+) -> Terms:
     """Weighted BCE of the predicted mask against the auxiliary mask.
 
     Args:
         mask: (B, 1, H, W) predicted probability.
         aux_mask: (B, 1, H, W) auxiliary mask 0/1.
         moving_pixel_ratio: the training set's moving-pixel ratio (class weights).
+        ignore: (B, 1, H, W) pixels left out (undecided instances), or None (official).
     """
-    loss = mask_loss(mask, aux_mask, moving_pixel_ratio)
+    loss = mask_loss(mask, aux_mask, moving_pixel_ratio, ignore)
     return {"loss": loss, "mask_bce": loss.detach()}
 
 
@@ -104,7 +122,8 @@ def mask_refinement_loss(
         temporal: four inverse depths predicted from C (no gradient needed).
         static: four inverse depths predicted from C^S (no gradient needed).
         mask: (B, 1, H, W) predicted moving-object probability M.
-        sample: the sample dict with the stereo frame and ``mvobj_mask``.
+        sample: the sample dict with the stereo frame and ``mvobj_mask`` (and
+            ``mvobj_ignore``: pixels L_mask leaves out with ``loss.ignore_undecided``).
         target: (B, 1, H, W) sparse inverse depth (1/m), 0 = unknown.
         w: loss weights.
         moving_pixel_ratio: class weights of L_mask.
@@ -131,7 +150,7 @@ def mask_refinement_loss(
         smooth = (smoothness_map(d_t, keyframe) * (1 - m) + smoothness_map(d_s, keyframe) * m).mean()
         total = total + photo + w.sparse_weight * sparse + _beta(w, s) * smooth
         _add(terms, photometric=photo, sparse=sparse, smoothness=smooth)
-    bce = mask_loss(mask, sample["mvobj_mask"], moving_pixel_ratio)
+    bce = mask_loss(mask, sample["mvobj_mask"], moving_pixel_ratio, ignore_mask(sample, "mvobj_ignore", w))
     terms["mask_bce"] = bce.detach()
     terms["loss"] = total + w.mask_weight * bce
     return terms

@@ -30,6 +30,7 @@ from monorec.files import atomic_path
 from monorec.metrics import MAX_DEPTH
 from monorec.training.config import TrainConfig
 from monorec.training.stages import STAGES
+from monorec.training.write_errors import naming
 
 RESUME_KEYS = ("scheduler", "step", "batch_in_epoch", "rng", "grad_scaler")
 OFFICIAL_MODULE = {"depth": "depth", "mask": "att"}  # freeze_module names of the official model
@@ -122,15 +123,20 @@ def save(
     config: dict,
     extra: dict,
 ) -> Path:
-    """Write one checkpoint atomically: the official layout plus the resume state ``extra``."""
-    return checkpoints.save_checkpoint(
-        path, model, epoch=epoch, optimizer=optimizer, monitor_best=monitor_best, config=config, extra=extra
-    )
+    """Write one checkpoint atomically: the official layout plus the resume state ``extra``.
+
+    Raises:
+        OSError: the write failed (e.g. disk full), naming ``path``; no temporary file is left.
+    """
+    with naming(path):
+        return checkpoints.save_checkpoint(
+            path, model, epoch=epoch, optimizer=optimizer, monitor_best=monitor_best, config=config, extra=extra
+        )
 
 
 def copy(source: Path, target: Path) -> Path:
     """Copy a checkpoint file atomically (``model_best.pth`` from the epoch's checkpoint)."""
-    with atomic_path(target) as tmp:
+    with naming(target), atomic_path(target) as tmp:
         shutil.copyfile(source, tmp)
     return Path(target)
 

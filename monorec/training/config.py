@@ -53,7 +53,9 @@ class TrainDataConfig:
     val_shards: Optional[str] = setting(None, "validation shard folder (--val-shards overrides); null = no validation")
     frame_count: int = setting(2, "temporal frames per sample", ge=2, le=8)
     target: Literal["sparse", "gt"] = setting(
-        "sparse", "training depth target: sparse = DVSO where known, else GT (official); gt = GT only"
+        "sparse",
+        "training depth target: sparse = DVSO only, 0 where DVSO has no value (the paper trains without LiDAR); "
+        "gt = LiDAR / GT only",
     )
     val_target: Literal["sparse", "gt"] = setting("gt", "validation depth target (official: annotated LiDAR)")
     only_moving: bool = setting(
@@ -63,7 +65,9 @@ class TrainDataConfig:
     batch_size: int = setting(8, "training samples per step", ge=1)
     val_batch_size: int = setting(8, "validation samples per batch", ge=1)
     max_val_samples: Optional[int] = setting(None, "validate on the first N validation samples only; null = all", ge=1)
-    num_workers: int = setting(4, "DataLoader worker processes (0 = in the training process)", ge=0)
+    num_workers: Optional[int] = setting(
+        None, "DataLoader worker processes (0 = in the training process); null = the CPUs, at most 4", ge=0
+    )
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,11 @@ class LossConfig:
     )
     moving_pixel_ratio: Optional[float] = setting(
         None, "moving-pixel ratio for the mask BCE class weights; null = from the training shards' manifest", gt=0, lt=1
+    )
+    ignore_undecided: bool = setting(
+        False,
+        "the mask BCE leaves out the pixels of undecided instances (mvobj_ignore in the shards, "
+        "build-masks export.ignore_mask); false = the official loss",
     )
 
 

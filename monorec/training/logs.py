@@ -8,6 +8,7 @@ without duplicates.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import sys
@@ -15,6 +16,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Optional
 
 from monorec.files import atomic_path
+from monorec.training.write_errors import naming
 
 EPOCHS_CSV = "metrics.csv"
 STEPS_CSV = "steps.csv"
@@ -61,11 +63,17 @@ class CsvLog:
             self.columns += new
             self._rewrite()
             return
-        with open(self.path, "a", newline="") as handle:
-            csv.DictWriter(handle, self.columns, restval="").writerow(text)
+        size = self.path.stat().st_size
+        try:
+            with naming(self.path), open(self.path, "a", newline="") as handle:
+                csv.DictWriter(handle, self.columns, restval="").writerow(text)
+        except OSError:
+            with contextlib.suppress(OSError), open(self.path, "r+") as handle:
+                handle.truncate(size)  # no partial row stays behind (e.g. disk full)
+            raise
 
     def _rewrite(self) -> None:
-        with atomic_path(self.path) as tmp, open(tmp, "w", newline="") as handle:
+        with naming(self.path), atomic_path(self.path) as tmp, open(tmp, "w", newline="") as handle:
             writer = csv.DictWriter(handle, self.columns, restval="")
             writer.writeheader()
             writer.writerows(self.rows)

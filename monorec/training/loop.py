@@ -4,9 +4,13 @@ Determinism: the batches of an epoch are a function of (seed, epoch)
 (:mod:`monorec.training.sampling`), DataLoaders draw their worker seeds from
 their own generators, and checkpoints keep every global generator's state, so
 an interrupted and resumed run on the CPU gives the same losses as an
-uninterrupted one. NOTE: with DataLoader workers (``data.num_workers`` > 0) the
-colour jitter is drawn inside the workers and is exact only when resuming at
-an epoch boundary.
+uninterrupted one. NOTE: with DataLoader workers (``data.num_workers`` > 0)
+the colour jitter is drawn inside the workers and is exact only when resuming
+at an epoch boundary.
+
+Batches travel as uint8 images (``ShardDataset(images="uint8")``: 4x fewer
+bytes from the workers and to the device) and become the network's float
+images on the device (:func:`monorec.data.to_network`).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from monorec.metrics import depth_metrics, mask_metrics
+from monorec.network_input import to_network
 from monorec.training import checkpointing
 from monorec.training.config import LossConfig, TrainDataConfig, TrainerConfig
 from monorec.training.logs import RunLogs
@@ -172,7 +177,7 @@ class Trainer:
         samples = 0
         self._train_mode()
         for sample, target in self._loader(self.train_set, epoch, batch_sampler=batches[start:]):
-            sample, target = to_device(sample, self.device), to_device(target, self.device)
+            sample, target = to_network(to_device(sample, self.device)), to_device(target, self.device)
             self.optimizer.zero_grad(set_to_none=True)
             pred, terms = self._forward(sample, target)
             self.scaler.scale(terms["loss"]).backward()
@@ -213,7 +218,7 @@ class Trainer:
         totals = Means()
         with torch.no_grad():
             for sample, target in self._loader(self.val_set, epoch, batch_size=self.data.val_batch_size, shuffle=False):
-                sample, target = to_device(sample, self.device), to_device(target, self.device)
+                sample, target = to_network(to_device(sample, self.device)), to_device(target, self.device)
                 pred, terms = self._forward(sample, target)
                 totals.add(self._metrics(pred, sample, target, terms))
         return totals.means("val_")

@@ -26,6 +26,7 @@ from typing import Callable, Optional
 import torch
 
 from monorec.losses import depth_bootstrap_loss, depth_refinement_loss, mask_bootstrap_loss, mask_refinement_loss
+from monorec.losses.stages import ignore_mask
 from monorec.model import Mode, MonoRecModel
 from monorec.training.config import LossConfig
 
@@ -112,12 +113,14 @@ def predict_depth_bootstrap(model: MonoRecModel, sample: dict) -> Prediction:
 def predict_mask_bootstrap(model: MonoRecModel, sample: dict) -> Prediction:
     cv, _ = _volumes(model, sample)
     work, augment = {**_work(sample, cv), "mvobj_mask": sample["mvobj_mask"]}, _augmenter(model)
+    if "mvobj_ignore" in sample:
+        work["mvobj_ignore"] = sample["mvobj_ignore"]
     if augment is not None:
-        augment.apply(work)  # "mask": crops the target mask too; "depth": flips, undone below
+        augment.apply(work)  # "mask": crops the target (and ignore) mask too; "depth": flips, undone below
     work["cv_mask"] = model.predict_mask(work["keyframe"], work["single_frame_cvs"])
     if augment is not None:
         augment.revert(work)
-    return {"mask": work["cv_mask"], "aux_mask": work["mvobj_mask"]}
+    return {"mask": work["cv_mask"], "aux_mask": work["mvobj_mask"], "aux_ignore": work.get("mvobj_ignore")}
 
 
 def _refinement_inputs(model: MonoRecModel, sample: dict):
@@ -165,7 +168,7 @@ def _loss_depth_bootstrap(pred, sample, target, w, ratio):
 
 
 def _loss_mask_bootstrap(pred, sample, target, w, ratio):
-    return mask_bootstrap_loss(pred["mask"], pred["aux_mask"], ratio)
+    return mask_bootstrap_loss(pred["mask"], pred["aux_mask"], ratio, ignore_mask(pred, "aux_ignore", w))
 
 
 def _loss_mask_refinement(pred, sample, target, w, ratio):

@@ -103,13 +103,9 @@ def reader_sample(
         m = np.load(masks / "sequences" / reader.name / "mvobj_mask" / f"{frame_id:06d}.npy")
         sample["mvobj_mask"] = torch.tensor(m, dtype=torch.float32).unsqueeze(0)
     h, w = reader.target_hw
-    gt = torch.from_numpy(key.gt_inv_depth) if key.gt_inv_depth is not None else torch.zeros(h, w)
-    if target == "gt" or key.sparse_inv_depth is None:
-        depth = gt
-    else:
-        depth = torch.from_numpy(key.sparse_inv_depth).clone()
-        holes = depth == 0
-        depth[holes] = gt[holes]
+    # sparse = DVSO only (the paper trains without LiDAR), gt = LiDAR / GT only.
+    depth = key.gt_inv_depth if target == "gt" else key.sparse_inv_depth
+    depth = torch.from_numpy(depth) if depth is not None else torch.zeros(h, w)
     return sample, depth.unsqueeze(0)
 
 
@@ -130,3 +126,70 @@ def assert_samples_equal(a, b) -> None:
             assert torch.equal(u, v), key
     assert ta.dtype == tb.dtype and ta.shape == tb.shape
     assert torch.equal(ta, tb)
+
+
+def flip_byte(path: Path, offset: int) -> None:
+    """Flip the lowest bit of one byte of a file."""
+    data = bytearray(path.read_bytes())
+    data[offset] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+def image_chunk_offset(path: Path, index: int) -> int:
+    """File offset of sample ``index``'s image chunk in a shard."""
+    import h5py
+
+    from monorec import data as contract
+
+    with h5py.File(path, "r") as h:
+        return h[contract.IMAGES].id.get_chunk_info(index).byte_offset
+
+
+def to_schema_1(src: Path, dst: Path) -> Path:
+    """A copy of a schema-2 shard folder as schema 1 wrote it: (V, H, W, 3) images, no per-chunk checksums.
+
+    Large datasets keep one sample per chunk and their compression, the small
+    ones are contiguous; per-sample SHA-256, shard hashes and sizes are
+    recomputed as the schema-1 writer did.
+    """
+    import h5py
+
+    from monorec import data as contract
+    from monorec.files import sha256_file
+
+    manifest = json.loads((src / contract.MANIFEST_NAME).read_text())
+    layout = manifest["layout"]
+    for key in ("image_axes", "chunk_checksum", "ignore"):
+        layout.pop(key, None)
+    for spec in layout["datasets"].values():
+        spec.pop("checksum", None)
+    v, c, h, w = layout["datasets"][contract.IMAGES]["shape"]
+    layout["datasets"][contract.IMAGES]["shape"] = [v, h, w, c]
+    dst.mkdir(parents=True)
+    checksums = {}
+    for entry in manifest["shards"]:
+        with h5py.File(src / entry["file"], "r") as old, h5py.File(dst / entry["file"], "w") as new:
+            for key, value in old.attrs.items():
+                new.attrs[key] = value
+            new.attrs["schema_version"] = 1
+            arrays = {n: old[n][()] for n in old if n != contract.SAMPLE_SHA256}
+            arrays[contract.IMAGES] = np.ascontiguousarray(arrays[contract.IMAGES].transpose(0, 1, 3, 4, 2))
+            for name, arr in arrays.items():
+                large = old[name].chunks[0] == 1 and arr.ndim > 1
+                new.create_dataset(
+                    name,
+                    data=arr,
+                    chunks=(1, *arr.shape[1:]) if large else None,
+                    compression=old[name].compression if large else None,
+                    compression_opts=old[name].compression_opts if large else None,
+                    track_times=False,
+                )
+            sums = [contract.sample_checksum({n: a[i] for n, a in arrays.items()}) for i in range(entry["samples"])]
+            new.create_dataset(contract.SAMPLE_SHA256, data=np.array([s.encode() for s in sums], dtype="S64"))
+            checksums.update({(entry["file"], i): s for i, s in enumerate(sums)})
+        entry["sha256"], entry["bytes"] = sha256_file(dst / entry["file"]), (dst / entry["file"]).stat().st_size
+    for rec in manifest["samples"]:
+        rec["sha256"] = checksums[(rec["shard"], rec["index"])]
+    manifest["schema_version"] = 1
+    (dst / contract.MANIFEST_NAME).write_text(json.dumps(manifest, indent=1))
+    return dst

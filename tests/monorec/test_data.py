@@ -10,16 +10,26 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from helpers.shard_fakes import assert_samples_equal, fake_dataset, reader_sample, write_masks
+from helpers.shard_fakes import (
+    assert_samples_equal,
+    fake_dataset,
+    flip_byte,
+    image_chunk_offset,
+    reader_sample,
+    to_schema_1,
+    write_depth,
+    write_masks,
+)
+from PIL import Image
 from torch.utils.data import DataLoader
 
 from datagen.config import load_pipeline_config
 from datagen.readers import open_sequence
 from datagen.shards import build_shards
 from monorec import data as contract
-from monorec.data import ShardDataset, ShardError
+from monorec.data import ShardDataset, ShardError, to_network
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*hold no depth targets:UserWarning")
+pytestmark = pytest.mark.filterwarnings("ignore:.*hold no (DVSO|GT) depth:UserWarning")
 
 TINY = ["data.target_size=[32,64]", "shards.samples_per_shard=2"]
 FRAMES = range(6)  # samples: keyframes 1..4
@@ -46,15 +56,31 @@ def test_samples_equal_the_readers(built):
             assert_samples_equal(ds[i], reader_sample(reader, frame, masks=masks, target=target))
 
 
-def test_sparse_target_falls_back_to_gt_where_dvso_is_empty(built):
-    *_, shards = built
-    by_frame = {int(s["image_id"]): t for s, t in (ShardDataset(shards)[i] for i in range(4))}
-    gt = {int(s["image_id"]): t for s, t in (ShardDataset(shards, target="gt")[i] for i in range(4))}
-    assert torch.equal(by_frame[3], gt[3])  # frame 3: GT only
-    assert (by_frame[4] == 0).all()  # frame 4: neither
-    assert not torch.equal(by_frame[2], gt[2])  # frame 2: DVSO first, GT in its holes
-    holes = by_frame[2] == 0
-    assert (gt[2][holes] == 0).all()
+def test_sparse_target_is_dvso_only_never_lidar(tmp_path):
+    """DVSO on the left half of the image, LiDAR everywhere: the sparse target is zero on the right half."""
+    root = fake_dataset(tmp_path, range(4))
+    write_depth(root, "00", range(4), folder="image_depth_annotated", density=1.0)  # LiDAR on every pixel
+    dvso = root / "sequences" / "00" / "image_depth_sparse"
+    dvso.mkdir()
+    rng = np.random.default_rng(5)
+    for f in range(4):
+        v = np.zeros((40, 100), np.uint16)
+        v[:, :50] = rng.integers(256, 65535, (40, 50))  # source columns 0..49 only
+        Image.fromarray(v).save(dvso / f"{f:06d}.png")
+    build_shards(root, ["00"], load_pipeline_config(None, TINY), tmp_path / "shards", None)
+    sparse = ShardDataset(tmp_path / "shards", return_mvobj_mask=False)
+    gt = ShardDataset(tmp_path / "shards", return_mvobj_mask=False, target="gt")
+    reader = open_sequence(root, "00", load_pipeline_config(None, TINY).data)
+    # Crop box (10, 0, 90, 40) of 100 x 40 to 64 x 32: source column 50 lands at target column 32.
+    right = np.s_[..., 33:]
+    for i in range(len(sparse)):
+        (s, t), (_, g) = sparse[i], gt[i]
+        frame = int(s["image_id"])
+        assert torch.equal(t[0], torch.from_numpy(reader.read_frame(frame).sparse_inv_depth))
+        assert (t[right] == 0).all() and (g[right] > 0).float().mean() > 0.9  # LiDAR there, never in the target
+        assert (t[..., :30] > 0).all()
+        known = t > 0
+        assert not torch.equal(t[known], g[known])  # DVSO values, not LiDAR ones
 
 
 def test_real_kitti_frame_169(kitti_example, tmp_path):
@@ -77,6 +103,73 @@ def test_only_moving_keeps_non_empty_masks(built):
     assert sorted(int(ds[i][0]["image_id"]) for i in range(len(ds))) == list(MOVING)
     assert all(ds[i][0]["mvobj_mask"].sum() > 0 for i in range(len(ds)))
     assert 0 < ds.moving_pixel_ratio < 1
+
+
+def test_uint8_images_everything_else_unchanged(built):
+    *_, shards = built
+    floats, uint8 = ShardDataset(shards), ShardDataset(shards, images="uint8")
+    for i in range(len(floats)):
+        (s8, t8), (sf, tf) = uint8[i], floats[i]
+        images = [s8["keyframe"], s8["stereoframe"], *s8["frames"]]
+        assert all(x.dtype == torch.uint8 and x.shape == (3, 32, 64) for x in images)
+        assert all(x.is_contiguous() for x in images)  # schema 2 stores them channel-first
+        others = [k for k in sf if k not in contract.IMAGE_KEYS]
+        assert_samples_equal(({k: s8[k] for k in others}, t8), ({k: sf[k] for k in others}, tf))
+        assert_samples_equal((to_network(s8), t8), (sf, tf))
+
+
+def _batches(shards, images, augment, workers):
+    torch.manual_seed(7)  # the jitter's draws in this process (workers: seeded from the loader's generator)
+    ds = ShardDataset(shards, images=images, color_augmentation=augment)
+    loader = DataLoader(ds, batch_size=2, shuffle=True, num_workers=workers, generator=torch.Generator().manual_seed(3))
+    return list(loader)
+
+
+@pytest.mark.parametrize(("augment", "workers"), [(False, 0), (True, 0), (True, 2)])
+def test_to_network_of_uint8_batches_is_the_float_batch_bit_for_bit(built, augment, workers):
+    *_, shards = built
+    floats = _batches(shards, "float", augment, workers)
+    uint8 = _batches(shards, "uint8", augment, workers)
+    assert len(floats) == len(uint8) == 2
+    for (bf, tf), (b8, t8) in zip(floats, uint8):
+        assert b8["keyframe"].dtype == torch.uint8 and b8["keyframe"].shape == (2, 3, 32, 64)
+        assert_samples_equal((to_network(b8), t8), (bf, tf))
+    if augment:  # the jitter did change the pixels
+        plain = _batches(shards, "float", False, workers)
+        assert not torch.equal(plain[0][0]["keyframe"], floats[0][0]["keyframe"])
+
+
+def test_flipped_byte_in_an_image_chunk_fails_that_samples_read(built):
+    *_, shards = built
+    path = shards / "shard-00001.h5"  # samples: keyframes 3 and 4
+    flip_byte(path, image_chunk_offset(path, 1) + 1234)
+    ds = ShardDataset(shards)
+    with pytest.raises(ShardError, match=r"shard-00001.h5: sample 1 \(sequence 00, frame 4\) cannot be read") as err:
+        ds[3]
+    assert "damaged" in str(err.value)
+    assert int(ds[2][0]["image_id"]) == 3  # the shard's other sample still reads
+    # Through a DataLoader worker: the same error (and message) reaches the training process.
+    loader = DataLoader(ds, batch_size=1, num_workers=1, multiprocessing_context="fork")
+    with pytest.raises(ShardError, match="shard-00001.h5: sample 1"):
+        list(loader)
+
+
+def test_schema_1_shards_still_read_and_are_checked(built, tmp_path):
+    root, masks, cfg, shards = built
+    old = to_schema_1(shards, tmp_path / "v1")
+    assert contract.load_manifest(old)["schema_version"] == 1
+    reader = open_sequence(root, "00", cfg.data)
+    for images in ("float", "uint8"):
+        ds = ShardDataset(old, images=images)
+        for i, frame in enumerate(range(1, 5)):
+            sample, target = ds[i]
+            assert_samples_equal((to_network(sample), target), reader_sample(reader, frame, masks=masks))
+    damaged = to_schema_1(shards, tmp_path / "v1-damaged")  # a copy no handle of this process has open
+    path = damaged / "shard-00001.h5"
+    flip_byte(path, image_chunk_offset(path, 1) + 1234)  # no per-chunk checksum: the stored SHA-256 finds it
+    with pytest.raises(ShardError, match=r"sample 1 \(sequence 00, frame 4\).*SHA-256"):
+        ShardDataset(damaged)[3]
+    ShardDataset(damaged, check_reads=False)[3]  # unchecked: reads the damaged pixel
 
 
 @pytest.mark.parametrize("method", ["fork", "spawn"])
@@ -158,9 +251,11 @@ def test_no_masks_refuses_mask_request(tmp_path):
 def test_no_depth_warns_and_gives_zeros(tmp_path):
     root = fake_dataset(tmp_path, range(3))
     build_shards(root, ["00"], load_pipeline_config(None, TINY), tmp_path / "shards", None)
-    with pytest.warns(UserWarning, match="no depth targets"):
+    with pytest.warns(UserWarning, match="no DVSO depth"):
         ds = ShardDataset(tmp_path / "shards", return_mvobj_mask=False)
     assert (ds[0][1] == 0).all() and ds[0][1].shape == (1, 32, 64)
+    with pytest.warns(UserWarning, match="no GT depth"):
+        ShardDataset(tmp_path / "shards", return_mvobj_mask=False, target="gt")
 
 
 def test_newer_manifest_schema_refused(built):

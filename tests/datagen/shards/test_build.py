@@ -141,7 +141,7 @@ def test_monocular_builds_without_stereo_view(tmp_path):
     build_shards(root, ["00"], load_pipeline_config(None, TINY), tmp_path / "out", None)
     m = contract.load_manifest(tmp_path / "out")
     assert m["source"]["stereo"] is False and "stereo" not in m["layout"]["views"]
-    assert m["layout"]["datasets"]["images"]["shape"] == [3, 32, 64, 3]
+    assert m["layout"]["datasets"]["images"]["shape"] == [3, 3, 32, 64]
 
 
 def test_mixed_stereo_and_monocular_refused(tmp_path):

@@ -31,21 +31,35 @@ def test_views_in_official_order():
 
 def test_only_present_targets_and_masks_are_datasets():
     shapes = _layout().sample_shapes()
-    assert shapes[contract.IMAGES] == ((6, 32, 64, 3), np.uint8)
+    assert shapes[contract.IMAGES] == ((6, 3, 32, 64), np.uint8)
     assert shapes[contract.POSES] == ((6, 4, 4), np.float32)
     assert contract.GT_DEPTH in shapes and contract.SPARSE_DEPTH not in shapes and contract.MVOBJ_MASK in shapes
     assert contract.MVOBJ_MASK not in _layout(masks=False).sample_shapes()
+    assert contract.MVOBJ_IGNORE not in shapes
+    assert _layout(ignore=True).sample_shapes()[contract.MVOBJ_IGNORE] == ((32, 64), np.uint8)
 
 
 def test_filters_and_chunks():
     lay = _layout(image_compression="lzf", target_compression="gzip", compression_level=3)
-    assert lay.filter_of(contract.IMAGES) == {"compression": "lzf"}
-    assert lay.filter_of(contract.GT_DEPTH) == {"compression": "gzip", "compression_opts": 3}
-    assert lay.filter_of(contract.POSES) == {}
-    assert _layout().filter_of(contract.IMAGES) == {}
+    check = {"fletcher32": True}
+    assert lay.filter_of(contract.IMAGES) == {"compression": "lzf", **check}
+    assert lay.filter_of(contract.GT_DEPTH) == {"compression": "gzip", "compression_opts": 3, **check}
+    assert lay.filter_of(contract.POSES) == check
+    assert _layout().filter_of(contract.IMAGES) == check
+    assert _layout(fletcher32=False).filter_of(contract.IMAGES) == {}
     assert chunk_samples(contract.IMAGES) == 1 and chunk_samples(contract.FRAME_ID) is None
-    plain = lay.as_plain()["datasets"]
-    assert plain[contract.IMAGES] == {"shape": [6, 32, 64, 3], "dtype": "|u1", "chunk_samples": 1, "compression": "lzf"}
-    assert plain[contract.GT_DEPTH]["compression"] == "gzip-3"
+    assert lay.chunks_of(contract.POSES, 5, (6, 4, 4)) == (5, 6, 4, 4)  # one checked chunk per shard
+    assert _layout(fletcher32=False).chunks_of(contract.POSES, 5, (6, 4, 4)) is None
+    assert lay.chunks_of(contract.MVOBJ_IGNORE, 5, (32, 64)) == (1, 32, 64)
+    plain = lay.as_plain()
+    assert plain["datasets"][contract.IMAGES] == {
+        "shape": [6, 3, 32, 64],
+        "dtype": "|u1",
+        "chunk_samples": 1,
+        "compression": "lzf",
+        "checksum": "fletcher32",
+    }
+    assert plain["datasets"][contract.GT_DEPTH]["compression"] == "gzip-3"
+    assert (plain["image_axes"], plain["chunk_checksum"], plain["ignore"]) == ("VCHW", "fletcher32", False)
     with pytest.raises(ValueError, match="unknown HDF5 compression"):
         _layout(image_compression="zstd").filter_of(contract.IMAGES)

@@ -50,7 +50,7 @@ def test_content(tmp_path):
         "sha256": "cd" * 32,
     }
     assert "all zeros" in m["targets"]["note"]
-    assert "falls back to GT" in _manifest(tmp_path, [_sample(0, gt=True)])["targets"]["note"]
+    assert "all zeros" in _manifest(tmp_path, [_sample(0, gt=True)])["targets"]["note"]
 
 
 def test_written_atomically_and_loadable(tmp_path):

@@ -43,9 +43,10 @@ def test_build_sample_is_the_readers_output(tmp_path):
     reader = open_sequence(root, "00", load_pipeline_config(None, TINY).data)
     arrays = build_sample(reader, 1, _layout(), sequence_index=0)
     key = reader.read_frame(1)
-    assert arrays[contract.IMAGES].dtype == np.uint8 and arrays[contract.IMAGES].shape == (4, 32, 64, 3)
+    assert arrays[contract.IMAGES].dtype == np.uint8 and arrays[contract.IMAGES].shape == (4, 3, 32, 64)
+    assert arrays[contract.IMAGES].flags.c_contiguous  # stored channel-first (schema 2)
     for v, img in enumerate([key.image, reader.read_image(0), reader.read_image(2), key.stereo_image]):
-        np.testing.assert_array_equal(arrays[contract.IMAGES][v], img)
+        np.testing.assert_array_equal(arrays[contract.IMAGES][v], img.transpose(2, 0, 1))
     for v, pose in enumerate([key.pose, reader.pose(0), reader.pose(2), key.stereo_pose]):
         np.testing.assert_array_equal(arrays[contract.POSES][v], pose)
     np.testing.assert_array_equal(arrays[contract.INTRINSICS], key.intrinsics)

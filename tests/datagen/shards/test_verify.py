@@ -48,7 +48,7 @@ def _offsets(path):
             chunk(contract.IMAGES, 1) + 1234,
             chunk(contract.SPARSE_DEPTH, 0) + 3,
             chunk(contract.MVOBJ_MASK, 1) + 1,
-            h[contract.POSES].id.get_offset() + 7,
+            chunk(contract.POSES, 0) + 7,
         ]
     size = path.stat().st_size
     return [0, 100, size // 2] + inside + [size - 1]

@@ -32,8 +32,10 @@ def test_writes_hashes_and_checksums(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["shard-00000.h5"]
     with h5py.File(path, "r") as h:
         assert h.attrs["schema_version"] == contract.SHARD_SCHEMA_VERSION and h.attrs["shard_key"] == "k"
-        assert h[contract.IMAGES].chunks == (1, 4, 8, 16, 3) and h[contract.IMAGES].compression is None
+        assert h[contract.IMAGES].chunks == (1, 4, 3, 8, 16) and h[contract.IMAGES].compression is None
         assert h[contract.GT_DEPTH].compression == "gzip"
+        # Schema 2: every dataset is chunked with fletcher32 (the small ones one chunk for the shard).
+        assert all(h[n].fletcher32 for n in h) and h[contract.POSES].chunks == (3, 4, 4, 4)
         for i, arrays in enumerate(_samples(3)):
             got = {n: h[n][i] for n in arrays}
             assert sample_checksum(got) == out.checksums[i] == h[contract.SAMPLE_SHA256][i].decode()
