@@ -1,22 +1,33 @@
-"""Shards against folders: loader throughput, bytes per sample, build time, HDF5 filters.
+"""Shards against folders: loader throughput, read checks, bytes per sample, build time, HDF5 filters.
 
 One run, on the same samples:
 
 1. writes a KITTI-layout sequence at KITTI's source size (1226 x 370 PNGs with
    smooth texture plus noise, tuned to KITTI's ~800 kB per PNG and decode
-   time; left, right, annotated-LiDAR-like GT depth) and masks at the target size;
-2. builds shards from it (in-process, and on 2 dask workers), timing per 100 samples;
+   time; left, right, DVSO-like sparse depth (at most one point per 4 x 4 block,
+   as DSO selects them) and annotated-LiDAR-like GT depth) and masks at the
+   target size;
+2. builds shards from it (in-process, and on 2 dask workers), timing per 100
+   samples, and a copy without per-chunk checksums (``fletcher32`` off);
 3. measures samples/s through ``DataLoader(batch_size=8, num_workers=2,
-   shuffle=True)`` from the shards (:class:`monorec.data.ShardDataset`) and
-   from the folders (the readers: PNG decode, crop, resize, depth scatter);
+   shuffle=True)`` from the folders (the readers: PNG decode, crop, resize,
+   depth scatter) and from the shards (:class:`monorec.data.ShardDataset`),
+   both with the training target (``--target sparse``: DVSO only, as the
+   official loader with ``dso_depth``; ``gt``: LiDAR only):
+   the float path, and the uint8 path with :func:`monorec.data.to_network`
+   on every batch in the main process; each with reads checked by HDF5's
+   per-chunk fletcher32 (the shipped layout), unchecked, and checked against
+   the stored per-sample SHA-256;
 4. compares HDF5 filters (none, lzf, gzip-1; images and targets) for bytes
    per sample and random single-sample reads, on these samples and, when
-   ``../shared/data/kitti_example`` is there, on the real KITTI frame 169.
+   ``../shared/data/kitti_example`` is there, on the real KITTI frame 169,
+   and the read checks' cost on single-sample reads.
 
 Numbers are medians over ``--repeats`` timed epochs after one warm-up epoch
-(persistent workers; epochs of shards and folders alternate), from a warm
-page cache for both sources. The "ceiling" row sends preallocated tensors of
-the same sizes through the same DataLoader: what worker-to-main transfer alone allows.
+(persistent workers; epochs of all loaders alternate, so a noisy machine
+slows them alike), from a warm page cache for every source. The "ceiling"
+rows send preallocated tensors of a sample's sizes (float32 or uint8 images)
+through the same DataLoader: what worker-to-main transfer alone allows.
 
     python benchmarks/shards.py [--samples 128] [--repeats 5] [--out DIR] [--set shards.target_compression=none ...]
 """
@@ -41,12 +52,14 @@ from torch.utils.data import DataLoader, Dataset
 
 from datagen.config import load_pipeline_config
 from datagen.readers import open_sequence
+from datagen.readers.depth_targets import dvso_inverse_depth, lidar_inverse_depth
 from datagen.shards import build_shards, plan_build, run_plan
 from datagen.shards.layout import ShardLayout
+from datagen.shards.manifest import write_manifest
 from datagen.shards.samples import cast_to_layout
 from datagen.shards.writer import write_shard
 from monorec import data as contract
-from monorec.data import ShardDataset
+from monorec.data import ShardDataset, to_network
 from monorec.frames import frame_offsets
 
 SOURCE_HW = (370, 1226)  # KITTI 07
@@ -54,12 +67,15 @@ TEXTURE_CELLS = (24, 80)  # low-res noise upsampled into smooth texture
 TEXTURE_NOISE = 4.0  # per-pixel noise sigma: ~800 kB PNGs, like KITTI's
 SHIFT_PER_FRAME = 4  # pixels the texture moves between frames
 GT_DENSITY = 0.15  # fraction of source pixels with a LiDAR value
+DVSO_BLOCK = 4  # DSO keeps at most one point per block of 4 x 4 pixels (datagen/synth/sparse.py)
+DVSO_KEEP = 0.6  # fraction of blocks with a point
 KITTI_P2 = (707.0912, 0.0, 601.8873, 0.0, 0.0, 707.0912, 183.1104, 0.0, 0.0, 0.0, 1.0, 0.0)
 BASELINE_M = 0.5379045
 BATCH, WORKERS = 8, 2
 PER_100 = 100
 MB = 1e6
 FILTERS = [("none", "none"), ("lzf", "lzf"), ("gzip", "gzip"), ("none", "lzf"), ("none", "gzip")]
+BIG = (contract.IMAGES, contract.SPARSE_DEPTH, contract.GT_DEPTH, contract.MVOBJ_MASK, contract.MVOBJ_IGNORE)
 REAL_COPIES = 32  # samples made from the one real KITTI keyframe for the filter table
 KITTI_EXAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti_example"
 
@@ -72,7 +88,7 @@ def write_dataset(root: Path, frames: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     h, w = SOURCE_HW
     seq = root / "sequences" / "00"
-    for sub in ("image_2", "image_3", "image_depth_annotated"):
+    for sub in ("image_2", "image_3", "image_depth_annotated", "image_depth_sparse"):
         (seq / sub).mkdir(parents=True, exist_ok=True)
     width = w + SHIFT_PER_FRAME * frames + 16
     cells = (TEXTURE_CELLS[0], TEXTURE_CELLS[1] * width // w)
@@ -86,6 +102,7 @@ def write_dataset(root: Path, frames: int, seed: int) -> None:
         depth = rng.integers(5 * 256, 80 * 256, (h, w)).astype(np.uint16)
         depth[rng.random((h, w)) > GT_DENSITY] = 0
         Image.fromarray(depth).save(seq / "image_depth_annotated" / f"{f:06d}.png")
+        Image.fromarray(_dvso_points(rng, h, w)).save(seq / "image_depth_sparse" / f"{f:06d}.png")
     p2 = np.array(KITTI_P2).reshape(3, 4)
     p3 = p2.copy()
     p3[0, 3] = -p2[0, 0] * BASELINE_M
@@ -99,6 +116,17 @@ def write_dataset(root: Path, frames: int, seed: int) -> None:
         pose[2, 3] = 0.8 * f
         poses.append(" ".join(f"{v:e}" for v in pose.ravel()))
     (root / "poses" / "00.txt").write_text("\n".join(poses) + "\n")
+
+
+def _dvso_points(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """uint16 DVSO-encoded values at one random pixel of ``DVSO_KEEP`` of the 4 x 4 blocks, 0 elsewhere."""
+    bh, bw = h // DVSO_BLOCK, w // DVSO_BLOCK
+    keep = rng.random((bh, bw)) < DVSO_KEEP
+    ys = np.arange(bh)[:, None] * DVSO_BLOCK + rng.integers(0, DVSO_BLOCK, (bh, bw))
+    xs = np.arange(bw)[None, :] * DVSO_BLOCK + rng.integers(0, DVSO_BLOCK, (bh, bw))
+    out = np.zeros((h, w), np.uint16)
+    out[ys[keep], xs[keep]] = rng.integers(500, 20000, int(keep.sum()))
+    return out
 
 
 def write_masks(root: Path, frames: int, hw: tuple[int, int], seed: int) -> None:
@@ -120,18 +148,19 @@ def write_masks(root: Path, frames: int, hw: tuple[int, int], seed: int) -> None
 class FolderDataset(Dataset):
     """The same samples, built per item from the folders by the readers (as the official loader)."""
 
-    def __init__(self, root: Path, masks: Path, data, frame_ids: list[int]):
+    def __init__(self, root: Path, masks: Path, data, frame_ids: list[int], target: str):
         self.reader = open_sequence(root, "00", data)
         self.masks = masks
         self.frame_ids = frame_ids
         self.offsets = frame_offsets(data.frame_count, data.dilation)
+        self.target = target
 
     def __len__(self) -> int:
         return len(self.frame_ids)
 
     def __getitem__(self, i: int):
         r, f = self.reader, self.frame_ids[i]
-        key = r.read_frame(f)
+        key = r.read_frame(f, depth=False)
         net = lambda img: torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float().div_(255).sub_(0.5)  # noqa: E731
         k = torch.from_numpy(key.intrinsics)
         sample = {
@@ -149,7 +178,17 @@ class FolderDataset(Dataset):
         }
         mask = np.load(self.masks / "sequences" / "00" / "mvobj_mask" / f"{f:06d}.npy")
         sample["mvobj_mask"] = torch.from_numpy(mask.astype(np.float32))[None]
-        return sample, torch.from_numpy(key.gt_inv_depth)[None]
+        return sample, torch.from_numpy(self._target(f))[None]
+
+    def _target(self, f: int) -> np.ndarray:
+        """The one depth file the target needs (official: ``dso_depth`` or ``lidar_depth``), decoded by the readers."""
+        r, src = self.reader, self.reader.source
+        if self.target == "gt":
+            return lidar_inverse_depth(src.gt_depth[f], r.crop_box, r.target_hw)
+        cal = src.calibration
+        return dvso_inverse_depth(
+            src.sparse_depth[f], r.crop_box, r.target_hw, src.source_hw, cal.fx, r.dvso_baseline_constant
+        )
 
 
 # ---------------------------------------------------------------- measuring
@@ -167,8 +206,13 @@ def _loader(dataset: Dataset, seed: int) -> DataLoader:
 
 
 def _epoch_rate(loader: DataLoader) -> float:
+    """Samples/s of one epoch; uint8 batches are turned into network input here (the trainer's work)."""
     start = time.perf_counter()
-    n = sum(len(sample["image_id"]) for sample, _ in loader)
+    n = 0
+    for sample, _ in loader:
+        if sample["keyframe"].dtype == torch.uint8:
+            sample = to_network(sample)
+        n += len(sample["image_id"])
     return n / (time.perf_counter() - start)
 
 
@@ -186,6 +230,50 @@ def loader_rates(datasets: dict[str, Dataset], repeats: int, seed: int) -> dict[
             if epoch:
                 rates[name].append(rate)
     return {name: statistics.median(r) for name, r in rates.items()}
+
+
+def without_chunk_checksums(src: Path, dst: Path) -> Path:
+    """A copy of a shard folder written with ``fletcher32`` off (the same samples, new files and manifest)."""
+    layout, samples = read_arrays(src)
+    plain = ShardLayout(**{**layout.__dict__, "fletcher32": False})
+    manifest = contract.load_manifest(src)
+    dst.mkdir(parents=True, exist_ok=True)
+    start = 0
+    for entry in manifest["shards"]:
+        n = int(entry["samples"])
+        written = write_shard(
+            dst / entry["file"], (cast_to_layout(a, plain) for a in samples[start : start + n]), n, plain, {}
+        )
+        entry["sha256"], entry["bytes"] = written.sha256, written.bytes
+        start += n
+    manifest["layout"] = {**manifest["layout"], **plain.as_plain()}
+    write_manifest(dst, manifest)
+    return dst
+
+
+def shard_datasets(checked: Path, unchecked: Path, target: str) -> dict[str, Dataset]:
+    """The shard loaders of the table: float and uint8 images, each with the three ways of checking reads."""
+    out = {}
+    for images in ("float", "uint8"):
+        name = "float" if images == "float" else "uint8 + to_network"
+        out[f"{name}, fletcher32 (shipped)"] = ShardDataset(checked, target=target, images=images)
+        out[f"{name}, no read check"] = ShardDataset(unchecked, target=target, images=images, check_reads=False)
+        out[f"{name}, SHA-256 on read"] = ShardDataset(unchecked, target=target, images=images)
+    return out
+
+
+class ToNetwork(Dataset):
+    """A uint8 dataset whose items are converted in-process (for the per-item times)."""
+
+    def __init__(self, inner: Dataset):
+        self.inner = inner
+
+    def __len__(self) -> int:
+        return len(self.inner)
+
+    def __getitem__(self, i: int):
+        sample, target = self.inner[i]
+        return to_network(sample), target
 
 
 class SameSizeDataset(Dataset):
@@ -224,6 +312,7 @@ def read_arrays(shard_dir: Path) -> tuple[ShardLayout, list[dict]]:
         lay["masks"],
         lay["sparse_depth"],
         lay["gt_depth"],
+        ignore=lay.get("ignore", False),
     )
     names = list(layout.sample_shapes())
     out = []
@@ -273,6 +362,33 @@ def filter_table(layout: ShardLayout, samples: list[dict], tmp: Path, repeats: i
     return rows
 
 
+def check_table(layout: ShardLayout, samples: list[dict], tmp: Path, repeats: int, seed: int) -> dict[str, float]:
+    """Median ms of a random single-sample read (shipped filters) without checks, with fletcher32, with SHA-256."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name, fletcher32, sha in (("no check", False, False), ("fletcher32", True, False), ("SHA-256", False, True)):
+        lay = ShardLayout(**{**layout.__dict__, "fletcher32": fletcher32})
+        path = tmp / f"checks-{name}.h5"
+        write_shard(path, (cast_to_layout(s, lay) for s in samples), len(samples), lay, {})
+        names = list(lay.sample_shapes())
+        reads = []
+        with h5py.File(path, "r") as h:
+            small = {n: h[n][()] for n in names if n not in BIG}
+            stored = h[contract.SAMPLE_SHA256][()]
+            dsets = {n: h[n] for n in names if n in BIG}
+            for _ in range(repeats):
+                for i in rng.permutation(len(samples)):
+                    t = time.perf_counter()
+                    arrays = {n: d[i] for n, d in dsets.items()}
+                    if sha:
+                        arrays.update({n: a[i] for n, a in small.items() if n not in dsets})
+                        assert contract.sample_checksum(arrays) == stored[i].decode()
+                    reads.append(time.perf_counter() - t)
+        out[name] = statistics.median(reads) * 1e3
+        path.unlink()
+    return out
+
+
 def real_kitti_samples(data) -> tuple[ShardLayout, list[dict]] | None:
     """The real KITTI keyframe 169 (no mask), rolled sideways into distinct copies."""
     if not (KITTI_EXAMPLE / "sequences" / "07").is_dir():
@@ -285,7 +401,7 @@ def real_kitti_samples(data) -> tuple[ShardLayout, list[dict]] | None:
     out = []
     for k in range(REAL_COPIES):
         s = dict(base)
-        s[contract.IMAGES] = np.roll(base[contract.IMAGES], 7 * k, axis=2)
+        s[contract.IMAGES] = np.roll(base[contract.IMAGES], 7 * k, axis=3)  # (V, 3, H, W): sideways
         s[contract.GT_DEPTH] = np.roll(base[contract.GT_DEPTH], 7 * k, axis=1)
         out.append(s)
     return layout, out
@@ -308,6 +424,11 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=5, help="timed epochs / read passes (median)")
     p.add_argument("--out", type=Path, default=None, help="work folder (default: a temporary one, removed)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--loaders-only", action="store_true", help="skip the HDF5 filter and read-check tables")
+    p.add_argument(
+        "--target", choices=("sparse", "gt"), default="sparse", help="depth target both loaders read (default sparse)"
+    )
+    p.add_argument("--no-dask", action="store_true", help="skip the 2-worker dask build")
     p.add_argument(
         "--set",
         dest="overrides",
@@ -332,7 +453,7 @@ def _run(args, work: Path) -> int:
     cfg = load_pipeline_config(None, ["shards.samples_per_shard=64", *args.overrides])
     root, masks, shards = work / "dataset", work / "masks", work / "shards"
     print(
-        f"writing {frames} frames of {SOURCE_HW[1]}x{SOURCE_HW[0]} (left, right, GT depth) to {root} ...",
+        f"writing {frames} frames of {SOURCE_HW[1]}x{SOURCE_HW[0]} (left, right, DVSO and GT depth) to {root} ...",
         file=sys.stderr,
     )
     t = time.perf_counter()
@@ -344,37 +465,62 @@ def _run(args, work: Path) -> int:
     t = time.perf_counter()
     summary = build_shards(root, ["00"], cfg, shards, masks)
     build_1 = time.perf_counter() - t
-    build_2 = _dask_build(root, cfg, work / "shards-dask", masks)
+    build_2 = None if args.no_dask else _dask_build(root, cfg, work / "shards-dask", masks)
     n = summary.samples
 
+    unchecked = without_chunk_checksums(shards, work / "shards-unchecked")
     print("loading through DataLoader ...", file=sys.stderr)
-    shard_ds = ShardDataset(shards)
-    folder_ds = FolderDataset(root, masks, cfg.data, [s["frame_id"] for s in contract.load_manifest(shards)["samples"]])
-    rates = loader_rates(
-        {"shards": shard_ds, "folders": folder_ds, "ceiling": SameSizeDataset(shard_ds[0], n)}, args.repeats, args.seed
-    )
-    shard_rate, folder_rate = rates["shards"], rates["folders"]
-    shard_item, folder_item = item_ms(shard_ds, 1), item_ms(folder_ds, 1)
+    load_before = os.getloadavg()
+    ids = [s["frame_id"] for s in contract.load_manifest(shards)["samples"]]
+    folder_ds = FolderDataset(root, masks, cfg.data, ids, args.target)
+    shard_sets = shard_datasets(shards, unchecked, args.target)
+    floats, uint8 = shard_sets["float, fletcher32 (shipped)"], shard_sets["uint8 + to_network, fletcher32 (shipped)"]
+    ceilings = {
+        "ceiling, float32 images": SameSizeDataset(floats[0], n),
+        "ceiling, uint8 images": SameSizeDataset(uint8[0], n),
+    }
+    rates = loader_rates({"folders (readers)": folder_ds, **shard_sets, **ceilings}, args.repeats, args.seed)
+    items = {"folders (readers)": item_ms(folder_ds, 1)}
+    for name, ds in shard_sets.items():
+        items[name] = item_ms(ToNetwork(ds) if ds.images == "uint8" else ds, 1)
+    load_after = os.getloadavg()
+    folder_rate = rates["folders (readers)"]
     source_bytes = _dir_bytes(root / "sequences") + _dir_bytes(masks)
 
     print(
         f"\nshards vs folders: {n} samples of {cfg.data.target_size[1]}x{cfg.data.target_size[0]}, "
         f"{len(contract.load_manifest(shards)['layout']['views'])} images each, from {SOURCE_HW[1]}x{SOURCE_HW[0]} "
-        f"PNGs; DataLoader(batch_size={BATCH}, num_workers={WORKERS}, shuffle=True); "
-        f"median of {args.repeats} epochs; {os.cpu_count()} CPUs"
+        f"PNGs; target {args.target}; DataLoader(batch_size={BATCH}, num_workers={WORKERS}, shuffle=True); "
+        f"median of {args.repeats} epochs; {os.cpu_count()} CPUs; load average "
+        f"{load_before[0]:.1f} before, {load_after[0]:.1f} after"
     )
-    print("| measure | shards | folders |")
+    print("| loader | samples/s | vs folders | ms per item, in-process, 1 thread |")
+    print("|---|---|---|---|")
+    for name, rate in rates.items():
+        item = f"{items[name]:.1f}" if name in items else "-"
+        print(f"| {name} | {rate:.1f} | {rate / folder_rate:.1f}x | {item} |")
+    print("\nread checks: cost against the same loader without checks (samples/s, then per item)")
+    print("| images | fletcher32 (shipped) | SHA-256 on read |")
     print("|---|---|---|")
-    print(f"| samples/s | {shard_rate:.1f} | {folder_rate:.1f} |")
-    print(f"| speed-up | {shard_rate / folder_rate:.1f}x | 1x |")
-    print(f"| DataLoader ceiling: same tensors, no I/O, samples/s | {rates['ceiling']:.1f} | {rates['ceiling']:.1f} |")
-    print(f"| ms per __getitem__, in-process, 1 thread | {shard_item:.1f} | {folder_item:.1f} |")
+    for name in ("float", "uint8 + to_network"):
+        base = rates[f"{name}, no read check"]
+        cells = []
+        for check in ("fletcher32 (shipped)", "SHA-256 on read"):
+            key = f"{name}, {check}"
+            slower = base / rates[key] - 1
+            per_item = items[key] / items[f"{name}, no read check"] - 1
+            cells.append(f"{100 * slower:+.0f}% ({100 * per_item:+.0f}% per item)")
+        print(f"| {name} | {cells[0]} | {cells[1]} |")
+    print("\n| measure | shards | folders |")
+    print("|---|---|---|")
     print(
         f"| MB on disk per sample | {summary.bytes / n / MB:.2f} | {source_bytes / n / MB:.2f} (source PNGs + masks) |"
     )
     print(f"| build s per 100 samples, 1 process | {build_1 / n * PER_100:.1f} | - |")
     if build_2 is not None:
         print(f"| build s per 100 samples, 2 dask workers | {build_2 / n * PER_100:.1f} | - |")
+    if args.loaders_only:
+        return 0
 
     layout, samples = read_arrays(shards)
     tables = [("synthetic", layout, samples)]
@@ -394,6 +540,15 @@ def _run(args, work: Path) -> int:
                 f"| {r['images']} | {r['targets']} | {r['mb_per_sample']:.3f} | {r['image_mb']:.3f} | "
                 f"{r['write_ms']:.1f} | {r['read_ms']:.2f} |"
             )
+        checks = check_table(lay, smp, work, args.repeats, args.seed)
+        print(f"\nread checks, {label} samples, shipped filters: random single-sample read ms (median)")
+        print("| no check | fletcher32 (shipped) | SHA-256 of the sample |")
+        print("|---|---|---|")
+        base = checks["no check"]
+        f32, sha = checks["fletcher32"], checks["SHA-256"]
+        print(
+            f"| {base:.2f} | {f32:.2f} ({100 * (f32 / base - 1):+.0f}%) | {sha:.2f} ({100 * (sha / base - 1):+.0f}%) |"
+        )
     return 0
 
 

@@ -14,6 +14,7 @@ from monorec.losses import (
     depth_refinement_loss,
     edge_aware_smoothness,
     loss_ssim_error,
+    mask_bootstrap_loss,
     mask_class_weights,
     mask_loss,
     mask_refinement_loss,
@@ -27,6 +28,7 @@ from monorec.losses import (
     temporal_views,
 )
 from monorec.losses.image_error import GAUSSIAN_3X3
+from monorec.losses.stages import ignore_mask
 from monorec.ssim import C1, C2
 from monorec.training.config import LossConfig
 
@@ -173,6 +175,38 @@ def test_mask_loss_by_hand():
     target = torch.tensor([1.0, 0.0]).view(1, 1, 1, 2)
     expected = (4 * -math.log(0.8) + 4 / 3 * -math.log(0.6)) / 2  # r = 0.25: weights 4 and 4/3
     assert mask_loss(prob, target, 0.25).item() == pytest.approx(expected, rel=1e-6)
+
+
+def test_ignored_pixels_contribute_nothing_to_the_mask_loss_by_hand():
+    prob = torch.tensor([[0.9, 0.2], [0.6, 0.5]]).view(1, 1, 2, 2).requires_grad_()
+    target = torch.tensor([[1.0, 0.0], [1.0, 0.0]]).view(1, 1, 2, 2)
+    ignore = torch.tensor([[0.0, 0.0], [1.0, 0.0]]).view(1, 1, 2, 2)  # the moving pixel at (1, 0) is undecided
+    # r = 0.25: weights 4 (moving), 4/3 (static); the mean over the 3 pixels left.
+    expected = (4 * -math.log(0.9) + 4 / 3 * -math.log(0.8) + 4 / 3 * -math.log(0.5)) / 3
+    loss = mask_loss(prob, target, 0.25, ignore)
+    assert loss.item() == pytest.approx(expected, rel=1e-6)
+    (grad,) = torch.autograd.grad(loss, prob)
+    assert grad[0, 0, 1, 0] == 0 and (grad.flatten()[[0, 1, 3]] != 0).all()
+    other = prob.detach().clone()
+    other[0, 0, 1, 0] = 0.01  # whatever the prediction there, the loss is the same
+    assert mask_loss(other, target, 0.25, ignore).item() == pytest.approx(expected, rel=1e-6)
+    # Nothing ignored: the official loss (mean over all pixels); everything ignored: 0.
+    official = (4 * -math.log(0.9) + 4 / 3 * -math.log(0.8) + 4 * -math.log(0.6) + 4 / 3 * -math.log(0.5)) / 4
+    assert mask_loss(prob, target, 0.25).item() == pytest.approx(official, rel=1e-6)
+    assert mask_loss(prob, target, 0.25, torch.zeros_like(ignore)).item() == pytest.approx(official, rel=1e-6)
+    assert mask_loss(prob, target, 0.25, torch.ones_like(ignore)).item() == 0
+
+
+def test_ignore_undecided_reaches_both_mask_losses():
+    prob = torch.full((1, 1, 2, 2), 0.5)
+    aux = torch.tensor([[1.0, 0.0], [0.0, 0.0]]).view(1, 1, 2, 2)
+    ignore = torch.tensor([[1.0, 0.0], [0.0, 0.0]]).view(1, 1, 2, 2)
+    on = LossConfig(ignore_undecided=True)
+    plain = mask_bootstrap_loss(prob, aux, 0.25)["loss"]
+    assert mask_bootstrap_loss(prob, aux, 0.25, ignore_mask({"i": ignore}, "i", on))["loss"] != plain
+    assert ignore_mask({"i": ignore}, "i", LossConfig()) is None  # default: the official loss
+    with pytest.raises(ValueError, match="mvobj_ignore"):
+        ignore_mask({}, "i", on)
 
 
 # ------------------------------------------------------------ stage losses

@@ -98,3 +98,41 @@ def test_the_trained_module_of_each_stage_cannot_be_frozen(name):
 
     with pytest.raises(ConfigError, match="cannot be frozen"):
         stage(name, f"model.freeze=[{STAGES[name].trains}]")
+
+
+def _schedule_table() -> list[dict[str, str]]:
+    """The rows of docs/training.md's schedule table (between the schedules markers)."""
+    text = (ROOT / "docs" / "training.md").read_text()
+    block = text.split("<!-- schedules:start -->")[1].split("<!-- schedules:end -->")[0]
+    lines = [line.strip().strip("|").split("|") for line in block.strip().splitlines()]
+    header = [c.strip() for c in lines[0]]
+    return [dict(zip(header, (c.strip() for c in row))) for row in lines[2:]]
+
+
+def test_official_and_paper_schedules_match_the_docs_table():
+    rows = _schedule_table()
+    assert sorted((r["stage"], r["schedule"]) for r in rows) == sorted(
+        (s, kind) for s in TRAIN_STAGES for kind in ("official", "paper")
+    )
+    for r in rows:
+        path = ROOT / r["config"].strip("`")
+        assert path.parent.name == ("paper" if r["schedule"] == "paper" else "train"), r
+        cfg = load_train_config(path)
+        t, o = cfg.trainer, cfg.optimizer
+        assert cfg.stage == r["stage"], r
+        assert t.epochs == int(r["epochs"]), r
+        assert t.steps_per_epoch == (None if r["steps per epoch"] == "one pass" else int(r["steps per epoch"])), r
+        assert o.lr == pytest.approx(float(r["lr"])), r
+        if r["lr step after epoch"] == "-":
+            assert o.lr_step_epochs >= t.epochs, r  # no step within the run
+        else:
+            assert o.lr_step_epochs == int(r["lr step after epoch"]) < t.epochs, r
+            assert o.lr * o.lr_decay == pytest.approx(float(r["lr after the step"])), r
+
+
+def test_paper_schedules_keep_the_official_stage_settings():
+    for name in TRAIN_STAGES:
+        paper, official = load_train_config(ROOT / "configs" / "train" / "paper" / f"{name}.yaml"), stage(name)
+        assert (paper.model, paper.loss, paper.data) == (official.model, official.loss, official.data), name
+        if paper.init_from is not None:
+            assert paper.init_from.startswith("runs/paper/"), name
