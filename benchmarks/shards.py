@@ -209,8 +209,9 @@ def _epoch_rate(loader: DataLoader) -> float:
     """Samples/s of one epoch; uint8 batches are turned into network input here (the trainer's work)."""
     start = time.perf_counter()
     n = 0
+    convert = getattr(loader.dataset, "convert", True)
     for sample, _ in loader:
-        if sample["keyframe"].dtype == torch.uint8:
+        if convert and sample["keyframe"].dtype == torch.uint8:
             sample = to_network(sample)
         n += len(sample["image_id"])
     return n / (time.perf_counter() - start)
@@ -279,8 +280,9 @@ class ToNetwork(Dataset):
 class SameSizeDataset(Dataset):
     """Preallocated tensors of a sample's sizes: the DataLoader's own ceiling (worker -> main copies)."""
 
-    def __init__(self, like: tuple[dict, torch.Tensor], n: int):
+    def __init__(self, like: tuple[dict, torch.Tensor], n: int, convert: bool = True):
         self.sample, self.target, self.n = like[0], like[1], n
+        self.convert = convert  # False: uint8 batches are not turned into network input (transfer only)
 
     def __len__(self) -> int:
         return self.n
@@ -477,7 +479,8 @@ def _run(args, work: Path) -> int:
     floats, uint8 = shard_sets["float, fletcher32 (shipped)"], shard_sets["uint8 + to_network, fletcher32 (shipped)"]
     ceilings = {
         "ceiling, float32 images": SameSizeDataset(floats[0], n),
-        "ceiling, uint8 images": SameSizeDataset(uint8[0], n),
+        "ceiling, uint8 images + to_network": SameSizeDataset(uint8[0], n),
+        "ceiling, uint8 images, transfer only": SameSizeDataset(uint8[0], n, convert=False),
     }
     rates = loader_rates({"folders (readers)": folder_ds, **shard_sets, **ceilings}, args.repeats, args.seed)
     items = {"folders (readers)": item_ms(folder_ds, 1)}
