@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import statistics
@@ -73,6 +74,7 @@ KITTI_P2 = (707.0912, 0.0, 601.8873, 0.0, 0.0, 707.0912, 183.1104, 0.0, 0.0, 0.0
 BASELINE_M = 0.5379045
 BATCH, WORKERS = 8, 2
 PER_100 = 100
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 MB = 1e6
 FILTERS = [("none", "none"), ("lzf", "lzf"), ("gzip", "gzip"), ("none", "lzf"), ("none", "gzip")]
 BIG = (contract.IMAGES, contract.SPARSE_DEPTH, contract.GT_DEPTH, contract.MVOBJ_MASK, contract.MVOBJ_IGNORE)
@@ -205,32 +207,54 @@ def _loader(dataset: Dataset, seed: int) -> DataLoader:
     )
 
 
-def _epoch_rate(loader: DataLoader) -> float:
-    """Samples/s of one epoch; uint8 batches are turned into network input here (the trainer's work)."""
-    start = time.perf_counter()
+def _worker_cpu_s(loader: DataLoader) -> float:
+    """CPU seconds (user + system) the loader's live worker processes have used so far (Linux /proc)."""
+    it = getattr(loader, "_iterator", None)
+    total = 0.0
+    for proc in getattr(it, "_workers", []):
+        try:
+            fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            return math.nan
+        total += (int(fields[11]) + int(fields[12])) / CLOCK_TICKS  # utime, stime
+    return total
+
+
+def _epoch_rate(loader: DataLoader) -> tuple[float, float]:
+    """Samples/s of one epoch and CPU ms per sample (main process + workers).
+
+    uint8 batches are turned into network input here (the trainer's work).
+    """
+    start, cpu, workers = time.perf_counter(), time.process_time(), _worker_cpu_s(loader)
     n = 0
     convert = getattr(loader.dataset, "convert", True)
     for sample, _ in loader:
         if convert and sample["keyframe"].dtype == torch.uint8:
             sample = to_network(sample)
         n += len(sample["image_id"])
-    return n / (time.perf_counter() - start)
+    used = time.process_time() - cpu + _worker_cpu_s(loader) - workers
+    return n / (time.perf_counter() - start), used / n * 1e3
 
 
-def loader_rates(datasets: dict[str, Dataset], repeats: int, seed: int) -> dict[str, float]:
-    """Median samples/s per dataset over ``repeats`` epochs after a warm-up epoch.
+def loader_rates(datasets: dict[str, Dataset], repeats: int, seed: int) -> tuple[dict[str, float], dict[str, float]]:
+    """Median samples/s and CPU ms per sample per dataset over ``repeats`` epochs after a warm-up epoch.
 
     Epochs of the datasets alternate, so a noisy machine slows them alike;
-    workers persist, so start-up is not timed.
+    workers persist, so start-up is not timed. CPU time (main process and
+    workers) does not count waiting for a core, so it compares loaders on a
+    shared machine where wall-clock rates mostly measure the share they got.
     """
     loaders = {name: _loader(ds, seed) for name, ds in datasets.items()}
     rates: dict[str, list[float]] = {name: [] for name in loaders}
+    cpus: dict[str, list[float]] = {name: [] for name in loaders}
     for epoch in range(repeats + 1):
         for name, loader in loaders.items():
-            rate = _epoch_rate(loader)
+            rate, cpu = _epoch_rate(loader)
             if epoch:
                 rates[name].append(rate)
-    return {name: statistics.median(r) for name, r in rates.items()}
+                cpus[name].append(cpu)
+    median = lambda d: {name: statistics.median(v) for name, v in d.items()}  # noqa: E731
+    return median(rates), median(cpus)
 
 
 def without_chunk_checksums(src: Path, dst: Path) -> Path:
@@ -482,7 +506,7 @@ def _run(args, work: Path) -> int:
         "ceiling, uint8 images + to_network": SameSizeDataset(uint8[0], n),
         "ceiling, uint8 images, transfer only": SameSizeDataset(uint8[0], n, convert=False),
     }
-    rates = loader_rates({"folders (readers)": folder_ds, **shard_sets, **ceilings}, args.repeats, args.seed)
+    rates, cpus = loader_rates({"folders (readers)": folder_ds, **shard_sets, **ceilings}, args.repeats, args.seed)
     items = {"folders (readers)": item_ms(folder_ds, 1)}
     for name, ds in shard_sets.items():
         items[name] = item_ms(ToNetwork(ds) if ds.images == "uint8" else ds, 1)
@@ -497,11 +521,16 @@ def _run(args, work: Path) -> int:
         f"median of {args.repeats} epochs; {os.cpu_count()} CPUs; load average "
         f"{load_before[0]:.1f} before, {load_after[0]:.1f} after"
     )
-    print("| loader | samples/s | vs folders | ms per item, in-process, 1 thread |")
-    print("|---|---|---|---|")
+    folder_cpu = cpus["folders (readers)"]
+    print(
+        "| loader | samples/s | vs folders | CPU ms per sample (main + workers) | vs folders "
+        "| ms per item, in-process |"
+    )
+    print("|---|---|---|---|---|---|")
     for name, rate in rates.items():
         item = f"{items[name]:.1f}" if name in items else "-"
-        print(f"| {name} | {rate:.1f} | {rate / folder_rate:.1f}x | {item} |")
+        cpu = cpus[name]
+        print(f"| {name} | {rate:.1f} | {rate / folder_rate:.1f}x | {cpu:.1f} | {folder_cpu / cpu:.1f}x | {item} |")
     print("\nread checks: cost against the same loader without checks (samples/s, then per item)")
     print("| images | fletcher32 (shipped) | SHA-256 on read |")
     print("|---|---|---|")

@@ -24,6 +24,9 @@ import torch
 PIXEL_SCALE = 255.0
 PIXEL_SHIFT = 0.5
 PIXEL_LEVELS = 256
+# Elements converted per block: 1 MB of float32 stays in the L2 cache between the three passes
+# (cast, divide, shift), so a batch streams through main memory once (benchmarks/shards.py).
+CONVERT_BLOCK = 1 << 18
 # Official colour augmentation (ColorJitterMulti in the official loader).
 COLOR_JITTER = {"brightness": 0.2, "contrast": 0.2, "saturation": 0.2, "hue": 0.1}
 # Image keys of a sample dict (``frames`` is a list of images).
@@ -33,15 +36,24 @@ _tables: dict[torch.device, torch.Tensor] = {}
 
 
 def uint8_to_float(images: torch.Tensor) -> torch.Tensor:
-    """uint8 pixels -> float32 ``x / 255 - 0.5`` on the CPU (one contiguous copy, then in place).
+    """uint8 pixels -> float32 ``x / 255 - 0.5`` on the CPU: a cast, then the division and shift in place.
+
+    The three passes run block by block over the flattened tensor
+    (``CONVERT_BLOCK`` elements), so each block is still in the cache for
+    the next pass; every element gets exactly the same operations.
 
     Args:
-        images: uint8 tensor of any shape, e.g. (V, 3, H, W).
+        images: uint8 tensor of any shape and layout, e.g. (V, 3, H, W) or (B, 3, H, W).
 
     Returns:
         A new contiguous float32 tensor of the same shape.
     """
-    return images.to(torch.float32, memory_format=torch.contiguous_format).div_(PIXEL_SCALE).sub_(PIXEL_SHIFT)
+    out = torch.empty(images.shape, dtype=torch.float32, device=images.device)
+    flat_out, flat_in = out.view(-1), images.reshape(-1)
+    for start in range(0, flat_in.numel(), CONVERT_BLOCK):  # cache blocks, not pixels or samples
+        block = flat_out[start : start + CONVERT_BLOCK]
+        block.copy_(flat_in[start : start + CONVERT_BLOCK]).div_(PIXEL_SCALE).sub_(PIXEL_SHIFT)
+    return out
 
 
 def pixel_table(device: torch.device | str = "cpu") -> torch.Tensor:

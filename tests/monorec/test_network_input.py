@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from monorec.network_input import images_to_network, pixel_table, to_network, uint8_to_float
+from monorec.network_input import CONVERT_BLOCK, images_to_network, pixel_table, to_network, uint8_to_float
 
 LEVELS = torch.arange(256, dtype=torch.uint8)
 
@@ -24,6 +24,12 @@ def test_table_and_arithmetic_paths_give_the_same_bits():
     assert torch.equal(by_table, by_ops)
     strided = x.permute(0, 1, 3, 2)  # any layout in, a contiguous float32 out
     assert torch.equal(images_to_network(strided), x.float().permute(0, 1, 3, 2) / 255 - 0.5)
+
+
+def test_blocks_cover_every_element():
+    n = int(CONVERT_BLOCK * 2.5)  # two whole blocks and a part
+    x = torch.randint(0, 256, (n,), dtype=torch.uint8, generator=torch.Generator().manual_seed(1))
+    assert torch.equal(uint8_to_float(x.view(5, -1)).view(-1), x.float() / 255 - 0.5)
 
 
 def test_to_network_converts_the_images_only_and_is_idempotent():
