@@ -8,16 +8,18 @@ One run, on the same samples:
    as DSO selects them) and annotated-LiDAR-like GT depth) and masks at the
    target size;
 2. builds shards from it (in-process, and on 2 dask workers), timing per 100
-   samples, and a copy without per-chunk checksums (``fletcher32`` off);
+   samples, and copies with other read checks (fletcher32 on the images too;
+   no checksums at all);
 3. measures samples/s through ``DataLoader(batch_size=8, num_workers=2,
    shuffle=True)`` from the folders (the readers: PNG decode, crop, resize,
    depth scatter) and from the shards (:class:`monorec.data.ShardDataset`),
    both with the training target (``--target sparse``: DVSO only, as the
    official loader with ``dso_depth``; ``gt``: LiDAR only):
    the float path, and the uint8 path with :func:`monorec.data.to_network`
-   on every batch in the main process; each with reads checked by HDF5's
-   per-chunk fletcher32 (the shipped layout), unchecked, and checked against
-   the stored per-sample SHA-256;
+   on every batch in the main process; each with the shipped read checks
+   (the images' CRC-32 over their raw chunk, HDF5's per-chunk fletcher32 on
+   the other datasets), fletcher32 on the images too, no checks, and the
+   stored per-sample SHA-256 checked on every read;
 4. compares HDF5 filters (none, lzf, gzip-1; images and targets) for bytes
    per sample and random single-sample reads, on these samples and, when
    ``../shared/data/kitti_example`` is there, on the real KITTI frame 169,
@@ -79,7 +81,8 @@ MB = 1e6
 FILTERS = [("none", "none"), ("lzf", "lzf"), ("gzip", "gzip"), ("none", "lzf"), ("none", "gzip")]
 BIG = (contract.IMAGES, contract.SPARSE_DEPTH, contract.GT_DEPTH, contract.MVOBJ_MASK, contract.MVOBJ_IGNORE)
 REAL_COPIES = 32  # samples made from the one real KITTI keyframe for the filter table
-KITTI_EXAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti_example"
+SHARED = Path(os.environ.get("MONOREC_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+KITTI_EXAMPLE = SHARED / "data" / "kitti_example"
 
 
 # ---------------------------------------------------------------- the dataset
@@ -257,33 +260,48 @@ def loader_rates(datasets: dict[str, Dataset], repeats: int, seed: int) -> tuple
     return median(rates), median(cpus)
 
 
-def without_chunk_checksums(src: Path, dst: Path) -> Path:
-    """A copy of a shard folder written with ``fletcher32`` off (the same samples, new files and manifest)."""
+# Read checks compared: (layout changes, check_reads). Shipped: the images' CRC-32, fletcher32 on the rest.
+CHECKS = {
+    "CRC-32 images + fletcher32 (shipped)": ({}, True),
+    "fletcher32 everywhere": ({"image_check": "fletcher32"}, True),
+    "no read check": ({"image_check": "none", "fletcher32": False}, False),
+    "SHA-256 on read": ({"image_check": "none", "fletcher32": False}, True),
+}
+SHIPPED = "CRC-32 images + fletcher32 (shipped)"
+
+
+def rewrite_layout(src: Path, dst: Path, **changes) -> Path:
+    """A copy of a shard folder with other layout settings (the same samples, new files and manifest)."""
     layout, samples = read_arrays(src)
-    plain = ShardLayout(**{**layout.__dict__, "fletcher32": False})
+    new = ShardLayout(**{**layout.__dict__, **changes})
     manifest = contract.load_manifest(src)
     dst.mkdir(parents=True, exist_ok=True)
     start = 0
     for entry in manifest["shards"]:
         n = int(entry["samples"])
         written = write_shard(
-            dst / entry["file"], (cast_to_layout(a, plain) for a in samples[start : start + n]), n, plain, {}
+            dst / entry["file"], (cast_to_layout(a, new) for a in samples[start : start + n]), n, new, {}
         )
         entry["sha256"], entry["bytes"] = written.sha256, written.bytes
         start += n
-    manifest["layout"] = {**manifest["layout"], **plain.as_plain()}
+    manifest["layout"] = {**manifest["layout"], **new.as_plain()}
     write_manifest(dst, manifest)
     return dst
 
 
-def shard_datasets(checked: Path, unchecked: Path, target: str) -> dict[str, Dataset]:
-    """The shard loaders of the table: float and uint8 images, each with the three ways of checking reads."""
+def shard_datasets(shards: Path, work: Path, target: str) -> dict[str, Dataset]:
+    """The shard loaders of the table: float and uint8 images, each with every way of checking reads."""
+    folders = {}
+    for check, (changes, _) in CHECKS.items():
+        key = tuple(sorted(changes.items()))
+        if key not in folders:
+            folders[key] = rewrite_layout(shards, work / f"shards-{len(folders)}", **changes) if changes else shards
     out = {}
     for images in ("float", "uint8"):
         name = "float" if images == "float" else "uint8 + to_network"
-        out[f"{name}, fletcher32 (shipped)"] = ShardDataset(checked, target=target, images=images)
-        out[f"{name}, no read check"] = ShardDataset(unchecked, target=target, images=images, check_reads=False)
-        out[f"{name}, SHA-256 on read"] = ShardDataset(unchecked, target=target, images=images)
+        for check, (changes, check_reads) in CHECKS.items():
+            folder = folders[tuple(sorted(changes.items()))]
+            out[f"{name}, {check}"] = ShardDataset(folder, target=target, images=images, check_reads=check_reads)
     return out
 
 
@@ -316,13 +334,13 @@ class SameSizeDataset(Dataset):
 
 
 def item_ms(dataset: Dataset, repeats: int) -> float:
-    """Median milliseconds of one ``__getitem__`` in this process (1 torch thread, as in a worker)."""
+    """Median CPU milliseconds of one ``__getitem__`` in this process (1 torch thread, as in a worker)."""
     times = []
     for _ in range(repeats):
         for i in range(len(dataset)):
-            start = time.perf_counter()
+            start = time.thread_time()
             dataset[i]
-            times.append(time.perf_counter() - start)
+            times.append(time.thread_time() - start)
     return statistics.median(times) * 1e3
 
 
@@ -389,27 +407,44 @@ def filter_table(layout: ShardLayout, samples: list[dict], tmp: Path, repeats: i
 
 
 def check_table(layout: ShardLayout, samples: list[dict], tmp: Path, repeats: int, seed: int) -> dict[str, float]:
-    """Median ms of a random single-sample read (shipped filters) without checks, with fletcher32, with SHA-256."""
+    """Median CPU ms of a random single-sample read (shipped filters) with each read check of ``CHECKS``.
+
+    Reads as :class:`monorec.data.ShardDataset` does: every large dataset;
+    unfiltered, uncompressed images as their raw chunk. CPU time of this
+    thread (the reads are in the page cache), so waiting for a core on a
+    shared machine does not count.
+    """
     rng = np.random.default_rng(seed)
     out = {}
-    for name, fletcher32, sha in (("no check", False, False), ("fletcher32", True, False), ("SHA-256", False, True)):
-        lay = ShardLayout(**{**layout.__dict__, "fletcher32": fletcher32})
-        path = tmp / f"checks-{name}.h5"
+    for name, (changes, check_reads) in CHECKS.items():
+        lay = ShardLayout(**{**layout.__dict__, **changes})
+        path = tmp / "checks.h5"
         write_shard(path, (cast_to_layout(s, lay) for s in samples), len(samples), lay, {})
         names = list(lay.sample_shapes())
+        sha = check_reads and lay.image_check == "none" and not lay.fletcher32
+        crc = check_reads and lay.image_check == contract.CRC32
         reads = []
         with h5py.File(path, "r") as h:
             small = {n: h[n][()] for n in names if n not in BIG}
             stored = h[contract.SAMPLE_SHA256][()]
-            dsets = {n: h[n] for n in names if n in BIG}
+            dsets = {n: h[n] for n in names if n in BIG and n != contract.IMAGES}
+            images = h[contract.IMAGES]
+            raw = images.compression is None and not images.fletcher32
             for _ in range(repeats):
                 for i in rng.permutation(len(samples)):
-                    t = time.perf_counter()
-                    arrays = {n: d[i] for n, d in dsets.items()}
+                    t = time.thread_time()
+                    if raw:
+                        img = np.empty(images.shape[1:], np.uint8)
+                        images.id.read_direct_chunk((i, 0, 0, 0, 0), out=img.reshape(-1))
+                    else:
+                        img = images[i]
+                    arrays = {contract.IMAGES: img, **{n: d[i] for n, d in dsets.items()}}
+                    if crc:
+                        assert contract.image_crc32(img) == small[contract.IMAGE_CRC32][i]
                     if sha:
-                        arrays.update({n: a[i] for n, a in small.items() if n not in dsets})
+                        arrays.update({n: a[i] for n, a in small.items()})
                         assert contract.sample_checksum(arrays) == stored[i].decode()
-                    reads.append(time.perf_counter() - t)
+                    reads.append(time.thread_time() - t)
         out[name] = statistics.median(reads) * 1e3
         path.unlink()
     return out
@@ -494,13 +529,12 @@ def _run(args, work: Path) -> int:
     build_2 = None if args.no_dask else _dask_build(root, cfg, work / "shards-dask", masks)
     n = summary.samples
 
-    unchecked = without_chunk_checksums(shards, work / "shards-unchecked")
     print("loading through DataLoader ...", file=sys.stderr)
     load_before = os.getloadavg()
     ids = [s["frame_id"] for s in contract.load_manifest(shards)["samples"]]
     folder_ds = FolderDataset(root, masks, cfg.data, ids, args.target)
-    shard_sets = shard_datasets(shards, unchecked, args.target)
-    floats, uint8 = shard_sets["float, fletcher32 (shipped)"], shard_sets["uint8 + to_network, fletcher32 (shipped)"]
+    shard_sets = shard_datasets(shards, work, args.target)
+    floats, uint8 = shard_sets[f"float, {SHIPPED}"], shard_sets[f"uint8 + to_network, {SHIPPED}"]
     ceilings = {
         "ceiling, float32 images": SameSizeDataset(floats[0], n),
         "ceiling, uint8 images + to_network": SameSizeDataset(uint8[0], n),
@@ -524,25 +558,27 @@ def _run(args, work: Path) -> int:
     folder_cpu = cpus["folders (readers)"]
     print(
         "| loader | samples/s | vs folders | CPU ms per sample (main + workers) | vs folders "
-        "| ms per item, in-process |"
+        "| CPU ms per item, in-process |"
     )
     print("|---|---|---|---|---|---|")
     for name, rate in rates.items():
         item = f"{items[name]:.1f}" if name in items else "-"
         cpu = cpus[name]
         print(f"| {name} | {rate:.1f} | {rate / folder_rate:.1f}x | {cpu:.1f} | {folder_cpu / cpu:.1f}x | {item} |")
-    print("\nread checks: cost against the same loader without checks (samples/s, then per item)")
-    print("| images | fletcher32 (shipped) | SHA-256 on read |")
-    print("|---|---|---|")
+    print("\nread checks: cost against the same loader without checks (samples/s; CPU ms per sample; per item)")
+    others = [c for c in CHECKS if c != "no read check"]
+    print("| images | " + " | ".join(others) + " |")
+    print("|---|" + "---|" * len(others))
     for name in ("float", "uint8 + to_network"):
-        base = rates[f"{name}, no read check"]
+        base = f"{name}, no read check"
         cells = []
-        for check in ("fletcher32 (shipped)", "SHA-256 on read"):
+        for check in others:
             key = f"{name}, {check}"
-            slower = base / rates[key] - 1
-            per_item = items[key] / items[f"{name}, no read check"] - 1
-            cells.append(f"{100 * slower:+.0f}% ({100 * per_item:+.0f}% per item)")
-        print(f"| {name} | {cells[0]} | {cells[1]} |")
+            slower = rates[base] / rates[key] - 1
+            cpu = cpus[key] / cpus[base] - 1
+            per_item = items[key] / items[base] - 1
+            cells.append(f"{100 * slower:+.0f}%; {100 * cpu:+.0f}%; {100 * per_item:+.0f}%")
+        print(f"| {name} | " + " | ".join(cells) + " |")
     print("\n| measure | shards | folders |")
     print("|---|---|---|")
     print(
@@ -573,14 +609,11 @@ def _run(args, work: Path) -> int:
                 f"{r['write_ms']:.1f} | {r['read_ms']:.2f} |"
             )
         checks = check_table(lay, smp, work, args.repeats, args.seed)
-        print(f"\nread checks, {label} samples, shipped filters: random single-sample read ms (median)")
-        print("| no check | fletcher32 (shipped) | SHA-256 of the sample |")
-        print("|---|---|---|")
-        base = checks["no check"]
-        f32, sha = checks["fletcher32"], checks["SHA-256"]
-        print(
-            f"| {base:.2f} | {f32:.2f} ({100 * (f32 / base - 1):+.0f}%) | {sha:.2f} ({100 * (sha / base - 1):+.0f}%) |"
-        )
+        print(f"\nread checks, {label} samples, shipped filters: random single-sample read, CPU ms (median)")
+        print("| " + " | ".join(checks) + " |")
+        print("|---|" + "---|" * (len(checks) - 1))
+        base = checks["no read check"]
+        print("| " + " | ".join(f"{v:.2f} ({100 * (v / base - 1):+.0f}%)" for v in checks.values()) + " |")
     return 0
 
 

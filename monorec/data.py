@@ -36,11 +36,13 @@ from monorec.network_input import (  # noqa: F401 - re-exported
 from monorec.shard_format import (  # noqa: F401 - re-exported: the contract's names
     CHANNELS_FIRST,
     CHANNELS_LAST,
+    CRC32,
     FLETCHER32,
     FRAME_ID,
     GT_DEPTH,
     HAS_GT,
     HAS_SPARSE,
+    IMAGE_CRC32,
     IMAGES,
     INTRINSICS,
     KEYFRAME_VIEW,
@@ -63,6 +65,8 @@ from monorec.shard_format import (  # noqa: F401 - re-exported: the contract's n
     check_shard_sizes,
     chunk_checksum,
     image_axes,
+    image_checksum,
+    image_crc32,
     load_manifest,
     sample_checksum,
     sequence_ids,
@@ -102,9 +106,10 @@ class ShardDataset(Dataset):
     - with the ignore mask: ``mvobj_ignore`` (1, H, W) float32 0/1, the pixels of undecided instances;
     - ``target``: (1, H, W) float32 inverse depth (1/m), 0 where unknown.
 
-    Every read is checked: schema 2 shards carry HDF5's per-chunk
-    ``fletcher32`` checksum (HDF5 verifies each chunk it reads), schema 1
-    shards are checked against the stored per-sample SHA-256 (``check_reads``).
+    Every read is checked: in schema 2 shards a sample's images are read as
+    their raw chunk and compared with their stored CRC-32, every other chunk
+    carries HDF5's ``fletcher32`` checksum (HDF5 verifies each chunk it
+    reads); schema 1 shards are checked against the stored per-sample SHA-256.
     A damaged sample raises :class:`ShardError` naming the shard and the sample.
 
     HDF5 files are opened lazily in the process that reads them, and reopened
@@ -132,8 +137,9 @@ class ShardDataset(Dataset):
             batch of them into the float images, bit for bit.
         return_mvobj_ignore: add ``mvobj_ignore``: None = when the shards carry
             it and masks are returned; True = required; False = never.
-        check_reads: check schema 1 samples against their stored SHA-256
-            (schema 2 chunks are always checked by HDF5).
+        check_reads: check the images' CRC-32 (schema 2) or, in schema 1
+            shards, each sample against its stored SHA-256; False skips both
+            (fletcher32 chunks are always checked by HDF5).
     """
 
     def __init__(
@@ -160,7 +166,9 @@ class ShardDataset(Dataset):
         self.views: list[str] = list(layout["views"])
         self.datasets: dict = layout["datasets"]
         self.channels_first = image_axes(layout) == CHANNELS_FIRST
-        self.verify_samples = check_reads and chunk_checksum(layout) == NO_CHUNK_CHECKSUM
+        no_checksums = chunk_checksum(layout) == NO_CHUNK_CHECKSUM and image_checksum(layout) == NO_CHUNK_CHECKSUM
+        self.verify_samples = check_reads and no_checksums
+        self.verify_crc = check_reads and image_checksum(layout) == CRC32
         if target not in TARGET_DATASET:
             raise ValueError(f"target must be 'sparse' or 'gt', got {target!r}")
         if images not in ("float", "uint8"):
@@ -303,6 +311,11 @@ class ShardDataset(Dataset):
                         entry["small"][name] = handle[name][()]
             except OSError as exc:
                 raise ShardError(f"cannot read the per-sample arrays ({exc}): the shard is damaged", path) from None
+            images = entry[IMAGES]
+            # Uncompressed, unfiltered, one sample per chunk: the chunk's bytes are the sample's images.
+            entry["raw_chunks"] = (
+                images.chunks == (1, *images.shape[1:]) and not images.compression and not images.fletcher32
+            )
             self._open[shard] = entry
         return entry
 
@@ -317,7 +330,7 @@ class ShardDataset(Dataset):
         entry = self._shard(shard)
         small = entry["small"]
         try:
-            raw = entry[IMAGES][i]  # (V, 3, H, W) uint8; schema 1: (V, H, W, 3)
+            raw = self._read_images(entry, i)  # (V, 3, H, W) uint8; schema 1: (V, H, W, 3)
             depth = entry[self._target_name][i] if self._target_name in entry else None
             mask = entry[MVOBJ_MASK][i] if self.return_mvobj_mask else None
             ignore = entry[MVOBJ_IGNORE][i] if self.return_mvobj_ignore else None
@@ -365,6 +378,22 @@ class ShardDataset(Dataset):
         if self.transform is not None:
             sample, target = self.transform(sample, target)
         return sample, target
+
+    def _read_images(self, entry: dict, i: int) -> np.ndarray:
+        """Sample ``i``'s images: the raw chunk where it is the bytes of the images, checked against their CRC-32.
+
+        Raises:
+            OSError: the read failed, or the bytes do not match the stored CRC-32.
+        """
+        dset = entry[IMAGES]
+        if entry["raw_chunks"]:
+            images = np.empty(dset.shape[1:], dset.dtype)
+            dset.id.read_direct_chunk((i,) + (0,) * (dset.ndim - 1), out=images.reshape(-1).view(np.uint8))
+        else:
+            images = dset[i]
+        if self.verify_crc and image_crc32(images) != int(entry["small"][IMAGE_CRC32][i]):
+            raise OSError("its images do not match the CRC-32 stored for them")
+        return images
 
     def _describe(self, small: dict, i: int) -> str:
         """``sequence 00, frame 4`` of sample ``i`` of a shard (from its small arrays)."""

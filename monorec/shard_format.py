@@ -12,15 +12,17 @@ Schema versions (every older one is still read):
 - 1: images ``(N, V, H, W, 3)``; no per-chunk checksums (the per-sample
   SHA-256 only).
 - 2: images ``(N, V, 3, H, W)`` (the network's channel order: a sample's
-  images are read without a transpose); every dataset chunked with HDF5's
-  ``fletcher32`` checksum, so a damaged chunk fails its read; an optional
-  ``mvobj_ignore`` dataset.
+  images are read without a transpose) with their CRC-32 per sample
+  (``image_crc32``, checked on every read); every other dataset chunked with
+  HDF5's ``fletcher32`` checksum, so a damaged chunk fails its read; an
+  optional ``mvobj_ignore`` dataset.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import zlib
 from pathlib import Path
 from typing import Mapping, Optional, Union
 
@@ -46,6 +48,7 @@ FRAME_ID = "frame_id"  # (N,) int64 keyframe id
 SEQUENCE_INDEX = "sequence_index"  # (N,) int32 index into the manifest's sequence list
 HAS_SPARSE = "has_sparse_depth"  # (N,) uint8 0/1: the keyframe had a DVSO file
 HAS_GT = "has_gt_depth"  # (N,) uint8 0/1: the keyframe had a GT depth file
+IMAGE_CRC32 = "image_crc32"  # (N,) uint32 zlib CRC-32 of the sample's image bytes (V, 3, H, W), schema 2
 SAMPLE_SHA256 = "sample_sha256"  # (N,) S64: hex SHA-256 of the sample's other arrays
 
 KEYFRAME_VIEW = "keyframe"
@@ -54,9 +57,11 @@ STEREO_VIEW = "stereo"
 # Axis order of one sample's images, recorded in the manifest's layout ("image_axes").
 CHANNELS_FIRST = "VCHW"  # schema 2
 CHANNELS_LAST = "VHWC"  # schema 1 (no "image_axes" entry)
-# Per-chunk checksum of the datasets, recorded in the manifest's layout ("chunk_checksum").
+# Per-chunk checksum of the datasets but images, recorded in the manifest's layout ("chunk_checksum").
 FLETCHER32 = "fletcher32"
 NO_CHUNK_CHECKSUM = "none"  # schema 1: reads are checked against the per-sample SHA-256 instead
+# Checksum of the images ("image_checksum"): crc32 (image_crc32, schema 2), fletcher32 (HDF5's), or none.
+CRC32 = "crc32"
 
 
 class ShardError(ValueError):
@@ -95,6 +100,16 @@ def image_axes(layout: Mapping) -> str:
 def chunk_checksum(layout: Mapping) -> str:
     """``fletcher32`` (schema 2: HDF5 checks every chunk it reads) or ``none`` (schema 1)."""
     return layout.get("chunk_checksum", NO_CHUNK_CHECKSUM)
+
+
+def image_checksum(layout: Mapping) -> str:
+    """How the images are checked: ``crc32`` (schema 2), ``fletcher32`` or ``none`` (schema 1)."""
+    return layout.get("image_checksum", NO_CHUNK_CHECKSUM)
+
+
+def image_crc32(images: np.ndarray) -> int:
+    """The (zlib) CRC-32 of a sample's images, (V, 3, H, W) uint8 in C order (the bytes of its chunk)."""
+    return zlib.crc32(np.ascontiguousarray(images).data)
 
 
 def load_manifest(path: Union[str, Path]) -> dict:

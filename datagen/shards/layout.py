@@ -28,6 +28,7 @@ BASE_DTYPES = {
     contract.SEQUENCE_INDEX: np.int32,
     contract.HAS_SPARSE: np.uint8,
     contract.HAS_GT: np.uint8,
+    contract.IMAGE_CRC32: np.uint32,
 }
 CHECKSUM_DTYPE = "S64"  # hex SHA-256
 RGB = 3
@@ -50,9 +51,13 @@ class ShardLayout:
         target_compression: filter of depth targets and masks (mostly zeros).
         compression_level: gzip level for either.
         ignore: the ignore masks of undecided instances are stored (``mvobj_ignore``).
-        fletcher32: every chunk carries HDF5's fletcher32 checksum, checked on
-            every read (False only to measure its cost: readers then check the
-            per-sample SHA-256).
+        fletcher32: every chunk but the images' carries HDF5's fletcher32
+            checksum, checked on every read (False only to measure its cost).
+        image_check: how the images are checked on read: ``crc32`` (their
+            CRC-32 in ``image_crc32``: the reader reads the raw chunk and hashes
+            it, cheaper than HDF5's filter path), ``fletcher32`` (HDF5's, as the
+            other datasets) or ``none`` (only to measure: with ``fletcher32``
+            off too, readers check the per-sample SHA-256).
     """
 
     target_hw: tuple[int, int]
@@ -67,6 +72,7 @@ class ShardLayout:
     compression_level: int = 1
     ignore: bool = False
     fletcher32: bool = True
+    image_check: str = contract.CRC32
 
     @property
     def views(self) -> list[str]:
@@ -98,13 +104,18 @@ class ShardLayout:
             out[contract.MVOBJ_MASK] = ((h, w), np.uint8)
         if self.ignore:
             out[contract.MVOBJ_IGNORE] = ((h, w), np.uint8)
+        if self.image_check == contract.CRC32:
+            out[contract.IMAGE_CRC32] = ((), BASE_DTYPES[contract.IMAGE_CRC32])
+        elif self.image_check not in (contract.FLETCHER32, contract.NO_CHUNK_CHECKSUM):
+            raise ValueError(f"unknown image check {self.image_check!r} (expected crc32, fletcher32 or none)")
         return out
 
     def filter_of(self, name: str) -> dict[str, Any]:
         """h5py ``create_dataset`` keyword arguments of the filters for ``name`` (compression, checksum)."""
         check = {"fletcher32": True} if self.fletcher32 else {}
         if name == contract.IMAGES:
-            return {**_filter(self.image_compression, self.compression_level), **check}
+            image_check = {"fletcher32": True} if self.image_check == contract.FLETCHER32 else {}
+            return {**_filter(self.image_compression, self.compression_level), **image_check}
         if name in LARGE:
             return {**_filter(self.target_compression, self.compression_level), **check}
         return check
@@ -126,7 +137,7 @@ class ShardLayout:
                 "dtype": np.dtype(dtype).str,
                 "chunk_samples": chunk_samples(name),
                 "compression": _describe(f),
-                "checksum": self.chunk_checksum,
+                "checksum": self.image_check if name == contract.IMAGES else self.chunk_checksum,
             }
         out[contract.SAMPLE_SHA256] = {
             "shape": [],
@@ -156,6 +167,7 @@ class ShardLayout:
             "ignore": self.ignore,
             "image_axes": contract.CHANNELS_FIRST,
             "chunk_checksum": self.chunk_checksum,
+            "image_checksum": self.image_check,
             "datasets": self.manifest_datasets(),
         }
 

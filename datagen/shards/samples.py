@@ -18,7 +18,7 @@ from datagen.readers import SequenceReader
 from datagen.shards.layout import ShardLayout
 from datagen.shards.masks import read_sample_ignore, read_sample_mask
 from monorec import data as contract
-from monorec.shard_format import sample_checksum
+from monorec.shard_format import image_crc32, sample_checksum
 
 __all__ = ["SampleKey", "build_sample", "cast_to_layout", "plan_samples", "sample_checksum", "sample_keyframes"]
 
@@ -116,9 +116,15 @@ def build_sample(
 
 
 def cast_to_layout(arrays: Mapping[str, np.ndarray], layout: ShardLayout) -> dict[str, np.ndarray]:
-    """Cast to the stored dtypes and check shapes (a reader bug must not reach a shard)."""
+    """Cast to the stored dtypes and check shapes (a reader bug must not reach a shard).
+
+    ``image_crc32`` (when the layout has it) is computed here from the cast images.
+    """
     out = {}
     for name, (shape, dtype) in layout.sample_shapes().items():
+        if name == contract.IMAGE_CRC32:
+            out[name] = np.asarray(image_crc32(out[contract.IMAGES]), dtype=dtype)
+            continue
         arr = np.array(arrays[name], dtype=dtype, order="C")  # not ascontiguousarray: it makes 0-d arrays 1-d
         if arr.shape != shape:
             raise ValueError(f"sample array {name} has shape {arr.shape}, the layout says {shape}")

@@ -146,7 +146,7 @@ def image_chunk_offset(path: Path, index: int) -> int:
 
 
 def to_schema_1(src: Path, dst: Path) -> Path:
-    """A copy of a schema-2 shard folder as schema 1 wrote it: (V, H, W, 3) images, no per-chunk checksums.
+    """A copy of a schema-2 shard folder as schema 1 wrote it: (V, H, W, 3) images, no per-chunk checksums or CRCs.
 
     Large datasets keep one sample per chunk and their compression, the small
     ones are contiguous; per-sample SHA-256, shard hashes and sizes are
@@ -159,8 +159,9 @@ def to_schema_1(src: Path, dst: Path) -> Path:
 
     manifest = json.loads((src / contract.MANIFEST_NAME).read_text())
     layout = manifest["layout"]
-    for key in ("image_axes", "chunk_checksum", "ignore"):
+    for key in ("image_axes", "chunk_checksum", "image_checksum", "ignore"):
         layout.pop(key, None)
+    layout["datasets"].pop(contract.IMAGE_CRC32, None)
     for spec in layout["datasets"].values():
         spec.pop("checksum", None)
     v, c, h, w = layout["datasets"][contract.IMAGES]["shape"]
@@ -172,7 +173,7 @@ def to_schema_1(src: Path, dst: Path) -> Path:
             for key, value in old.attrs.items():
                 new.attrs[key] = value
             new.attrs["schema_version"] = 1
-            arrays = {n: old[n][()] for n in old if n != contract.SAMPLE_SHA256}
+            arrays = {n: old[n][()] for n in old if n not in (contract.SAMPLE_SHA256, contract.IMAGE_CRC32)}
             arrays[contract.IMAGES] = np.ascontiguousarray(arrays[contract.IMAGES].transpose(0, 1, 3, 4, 2))
             for name, arr in arrays.items():
                 large = old[name].chunks[0] == 1 and arr.ndim > 1

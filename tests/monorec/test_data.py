@@ -154,6 +154,16 @@ def test_flipped_byte_in_an_image_chunk_fails_that_samples_read(built):
         list(loader)
 
 
+def test_compressed_images_are_read_and_checked(tmp_path):
+    root = fake_dataset(tmp_path, range(4), sparse=(1, 2))
+    cfg = load_pipeline_config(None, TINY + ["shards.compression=lzf"])
+    build_shards(root, ["00"], cfg, tmp_path / "shards", None)
+    ds = ShardDataset(tmp_path / "shards", return_mvobj_mask=False)
+    reader = open_sequence(root, "00", cfg.data)
+    assert not ds._shard(0)["raw_chunks"] and ds.verify_crc  # decompressed by HDF5, then the CRC-32
+    assert_samples_equal(ds[0], reader_sample(reader, 1))
+
+
 def test_schema_1_shards_still_read_and_are_checked(built, tmp_path):
     root, masks, cfg, shards = built
     old = to_schema_1(shards, tmp_path / "v1")

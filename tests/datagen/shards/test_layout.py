@@ -42,11 +42,16 @@ def test_only_present_targets_and_masks_are_datasets():
 def test_filters_and_chunks():
     lay = _layout(image_compression="lzf", target_compression="gzip", compression_level=3)
     check = {"fletcher32": True}
-    assert lay.filter_of(contract.IMAGES) == {"compression": "lzf", **check}
+    assert lay.filter_of(contract.IMAGES) == {"compression": "lzf"}  # images: CRC-32 in image_crc32
     assert lay.filter_of(contract.GT_DEPTH) == {"compression": "gzip", "compression_opts": 3, **check}
     assert lay.filter_of(contract.POSES) == check
-    assert _layout().filter_of(contract.IMAGES) == check
-    assert _layout(fletcher32=False).filter_of(contract.IMAGES) == {}
+    assert _layout().filter_of(contract.IMAGES) == {}
+    assert _layout(image_check="fletcher32").filter_of(contract.IMAGES) == check
+    assert _layout(fletcher32=False).filter_of(contract.POSES) == {}
+    assert lay.sample_shapes()[contract.IMAGE_CRC32] == ((), np.uint32)
+    assert contract.IMAGE_CRC32 not in _layout(image_check="none").sample_shapes()
+    with pytest.raises(ValueError, match="unknown image check"):
+        _layout(image_check="md5").sample_shapes()
     assert chunk_samples(contract.IMAGES) == 1 and chunk_samples(contract.FRAME_ID) is None
     assert lay.chunks_of(contract.POSES, 5, (6, 4, 4)) == (5, 6, 4, 4)  # one checked chunk per shard
     assert _layout(fletcher32=False).chunks_of(contract.POSES, 5, (6, 4, 4)) is None
@@ -57,9 +62,15 @@ def test_filters_and_chunks():
         "dtype": "|u1",
         "chunk_samples": 1,
         "compression": "lzf",
-        "checksum": "fletcher32",
+        "checksum": "crc32",
     }
     assert plain["datasets"][contract.GT_DEPTH]["compression"] == "gzip-3"
-    assert (plain["image_axes"], plain["chunk_checksum"], plain["ignore"]) == ("VCHW", "fletcher32", False)
+    assert plain["datasets"][contract.POSES]["checksum"] == "fletcher32"
+    assert (plain["image_axes"], plain["chunk_checksum"], plain["image_checksum"], plain["ignore"]) == (
+        "VCHW",
+        "fletcher32",
+        "crc32",
+        False,
+    )
     with pytest.raises(ValueError, match="unknown HDF5 compression"):
         _layout(image_compression="zstd").filter_of(contract.IMAGES)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import zlib
+
 import h5py
 import numpy as np
 import pytest
@@ -34,8 +36,12 @@ def test_writes_hashes_and_checksums(tmp_path):
         assert h.attrs["schema_version"] == contract.SHARD_SCHEMA_VERSION and h.attrs["shard_key"] == "k"
         assert h[contract.IMAGES].chunks == (1, 4, 3, 8, 16) and h[contract.IMAGES].compression is None
         assert h[contract.GT_DEPTH].compression == "gzip"
-        # Schema 2: every dataset is chunked with fletcher32 (the small ones one chunk for the shard).
-        assert all(h[n].fletcher32 for n in h) and h[contract.POSES].chunks == (3, 4, 4, 4)
+        # Schema 2: every dataset but the images is chunked with fletcher32 (the small ones one chunk
+        # for the shard); the images' CRC-32 is image_crc32.
+        assert all(h[n].fletcher32 for n in h if n != contract.IMAGES) and h[contract.POSES].chunks == (3, 4, 4, 4)
+        assert not h[contract.IMAGES].fletcher32
+        crcs = [zlib.crc32(h[contract.IMAGES][i].tobytes()) for i in range(3)]
+        assert crcs == h[contract.IMAGE_CRC32][()].tolist()
         for i, arrays in enumerate(_samples(3)):
             got = {n: h[n][i] for n in arrays}
             assert sample_checksum(got) == out.checksums[i] == h[contract.SAMPLE_SHA256][i].decode()
