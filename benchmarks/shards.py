@@ -305,6 +305,21 @@ def shard_datasets(shards: Path, work: Path, target: str) -> dict[str, Dataset]:
     return out
 
 
+class Unconverted(Dataset):
+    """A uint8 dataset whose batches the benchmark does not convert: the trainer converts them on its device."""
+
+    convert = False
+
+    def __init__(self, inner: Dataset):
+        self.inner = inner
+
+    def __len__(self) -> int:
+        return len(self.inner)
+
+    def __getitem__(self, i: int):
+        return self.inner[i]
+
+
 class ToNetwork(Dataset):
     """A uint8 dataset whose items are converted in-process (for the per-item times)."""
 
@@ -540,7 +555,10 @@ def _run(args, work: Path) -> int:
         "ceiling, uint8 images + to_network": SameSizeDataset(uint8[0], n),
         "ceiling, uint8 images, transfer only": SameSizeDataset(uint8[0], n, convert=False),
     }
-    rates, cpus = loader_rates({"folders (readers)": folder_ds, **shard_sets, **ceilings}, args.repeats, args.seed)
+    on_device = {f"uint8, {SHIPPED}, to_network left to the training device": Unconverted(uint8)}
+    rates, cpus = loader_rates(
+        {"folders (readers)": folder_ds, **shard_sets, **on_device, **ceilings}, args.repeats, args.seed
+    )
     items = {"folders (readers)": item_ms(folder_ds, 1)}
     for name, ds in shard_sets.items():
         items[name] = item_ms(ToNetwork(ds) if ds.images == "uint8" else ds, 1)
