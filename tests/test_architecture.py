@@ -111,13 +111,9 @@ def test_no_import_cycle():
     assert not cycles, "\n".join(" -> ".join(c) for c in cycles)
 
 
-# Being split (issue: architecture); this set only shrinks.
-NOT_YET_SPLIT = {"datagen.shards.build", "datagen.synth.layout"}  # 495 and 690 lines after ruff format
-
-
 def test_no_module_over_the_line_limit():
     long = {name: n for name, path in MODULES.items() if (n := len(path.read_text().splitlines())) > MAX_LINES}
-    assert set(long) <= NOT_YET_SPLIT, long
+    assert not long
 
 
 def test_os_replace_in_one_module():

@@ -23,6 +23,7 @@ from datagen.masks.checks import check_all
 from datagen.masks.pipeline import STAGES, backends, mask_specs, plan_frames
 from datagen.masks.summary import FrameProblem, RunSummary, write_summary
 from datagen.readers import open_sequences
+from datagen.report.html_page import finish_run
 from datagen.run_resources import run_context
 from datagen.stages.types import MatchResult
 from monorec.config import config_hash
@@ -36,6 +37,7 @@ NO_MASK = np.zeros((0, 0), bool)  # the summary counts records only
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``build-masks`` subcommand to ``sub``."""
     p = sub.add_parser(
         "build-masks",
         help="make auxiliary moving-object masks (official MonoRec layout)",
@@ -84,6 +86,14 @@ def resolve_device(requested: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``datagen build-masks``: plan the frames, run the mask stages, write the summary.
+
+    Returns:
+        The run report's exit code (0 when every task succeeded).
+
+    Raises:
+        CommandError: no frame in the requested range has a temporal frame.
+    """
     cfg = config_from_args(args)
     device = resolve_device(args.device or cfg.runtime.device)
     readers = open_sequences(args.dataset, args.sequences, cfg.data)
@@ -105,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
     report = run_stages(mask_specs(cfg), plan, context, cluster, options)
     summary = run_summary(report, plan, skipped, cfg, device, Path(args.out), time.time() - started)
     write_summary(args.out, summary)
-    print(format_summary(summary, Path(args.out)))
+    report_html = finish_run(args.out, cfg)  # OUT/run-config.yaml and OUT/report.html
+    print(format_summary(summary, Path(args.out)) + f"\nreport        {report_html}")
     return report.exit_code
 
 
@@ -147,7 +158,8 @@ def format_summary(summary: RunSummary, out: Path) -> str:
     times = ", ".join(f"{k} {v:.2f}" for k, v in per_frame.items()) or "nothing computed"
     lines = [
         f"masks         {d['frames']} frames in {out / outputs.SEQUENCES_DIR} (mvobj_mask/, index_mask.json, aux/)",
-        f"instances     {d['instances']} seen: {d['accepted']} moving, {d['static']} static, {d['undecided']} undecided",
+        f"instances     {d['instances']} seen: {d['accepted']} moving, {d['static']} static, "
+        f"{d['undecided']} undecided",
         f"s per frame   {times}",
         f"summary       {outputs.summary_path(out)}",
     ]

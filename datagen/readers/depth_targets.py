@@ -15,6 +15,7 @@ from PIL import Image
 
 from datagen.errors import DatasetError
 from datagen.readers.crop_resize import CropBox, scatter_points
+from datagen.readers.image_modes import DECODE_ERRORS, check_sixteen_bit_mode
 
 LIDAR_SCALE = 256.0  # KITTI: png value = depth in metres * 256
 LIDAR_MAX_DEPTH_M = 255.0  # deepest depth the encoding holds (65535 / 256 = 255.99 m)
@@ -46,6 +47,7 @@ def encode_dvso(
     Args:
         inv_depth: (H, W) inverse depth, 1/m, 0 = unknown, at the colour images' resolution (W = its width).
         source_fx: fx of the colour camera in those pixels.
+        baseline_constant: the 0.54 of the DVSO encoding (metres).
     """
     v = np.rint(inv_depth * (baseline_constant * source_fx * DVSO_SCALE / inv_depth.shape[1]))
     return np.where(inv_depth > 0.0, np.clip(v, 1, DVSO_SCALE), 0).astype(np.uint16)
@@ -61,12 +63,31 @@ def decode_dvso(
 # ------------------------------------------------------------------ readers
 
 
-def read_uint16_png(path: Path) -> np.ndarray:
-    """Read a single-channel 16-bit PNG as (H, W) float64, naming the file on failure."""
+def check_depth_png_header(path: Path) -> None:
+    """Raise unless ``path`` opens as a single-channel 16-bit PNG (header only, no pixel decoded).
+
+    Raises:
+        DatasetError: unreadable, or not 16-bit (an 8-bit PNG would give inverse depths 256x too large).
+    """
     try:
         with Image.open(path) as img:
+            mode = img.mode
+    except DECODE_ERRORS as exc:
+        raise DatasetError(f"cannot read depth PNG: {exc}", path) from None
+    check_sixteen_bit_mode(mode, path, "depth PNG")
+
+
+def read_uint16_png(path: Path) -> np.ndarray:
+    """Read a single-channel 16-bit PNG as (H, W) float64, naming the file on failure.
+
+    Raises:
+        DatasetError: unreadable, truncated, or not single-channel 16-bit.
+    """
+    try:
+        with Image.open(path) as img:
+            check_sixteen_bit_mode(img.mode, path, "depth PNG")
             arr = np.asarray(img)
-    except (OSError, ValueError) as exc:
+    except DECODE_ERRORS as exc:
         raise DatasetError(f"cannot read depth PNG: {exc}", path) from None
     if arr.ndim != 2:
         raise DatasetError(f"expected a single-channel uint16 depth PNG, got shape {arr.shape}", path)
@@ -97,8 +118,12 @@ def dvso_inverse_depth(
     the image size (and clipped), as the official loader does.
 
     Args:
+        path: the DVSO uint16 PNG.
+        box: crop box of the colour images (:func:`compute_crop_box`).
+        target_hw: (H, W) target size, pixels.
         source_hw: (H_src, W_src) of the colour images.
         source_fx: fx of the colour camera in source pixels (P2[0, 0]).
+        baseline_constant: the 0.54 of the DVSO encoding (metres).
     """
     raw = read_uint16_png(path)
     h_src, w_src = source_hw
