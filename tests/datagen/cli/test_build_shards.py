@@ -164,6 +164,7 @@ def test_a_decode_failure_mid_run_names_the_file_and_exits_1(tmp_path, capsys):
 REPO = Path(__file__).resolve().parents[3]
 CLI = "import sys; from datagen.cli import main; sys.exit(main(sys.argv[1:]))"
 SUBPROCESS_TIMEOUT_S = 300
+SMALL_FILES_BYTES = 16 * 1024  # tmpfs pages of the two shards' engine records
 
 
 def _cli(args, preexec=None) -> subprocess.CompletedProcess:
@@ -221,8 +222,10 @@ def test_disk_full_on_a_small_tmpfs_exits_1_and_a_rerun_gives_the_same_bytes(sma
         shard_bytes = max(p.stat().st_size for p in ref.glob("shard-*.h5"))
         filler = disk / "filler"
         free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
-        # Room for the engine's small files and two shards, not for five.
-        filler.write_bytes(b"\0" * (free - 2 * shard_bytes - 96 * 1024))
+        # Room for two shards and the engine's small files (a few 4 KiB pages: records, report), not for a third
+        # shard after them: a margin above the shard size would let a third one in and leave no room for the report.
+        margin = SMALL_FILES_BYTES + min(shard_bytes - 4 * 1024, 48 * 1024)
+        filler.write_bytes(b"\0" * (free - 2 * shard_bytes - margin))
         out = disk / "out"
         args = _args(root, out, "--no-masks", "--samples-per-shard", "1", "--workers", "0")[0:]
         _check_failed_run(_cli(args), out, ref, "ENOSPC", "No space left on device")
