@@ -49,6 +49,8 @@ def atomic_path(final: PathLike, suffix: Optional[str] = None) -> Iterator[Path]
 
     Raises:
         FileNotFoundError: the block did not create the file.
+        OSError: a write failed (a full disk); an error that names no file is
+            raised again naming ``final``, so that every message has a path.
     """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -60,6 +62,10 @@ def atomic_path(final: PathLike, suffix: Optional[str] = None) -> Iterator[Path]
         _fsync_path(tmp, os.O_RDONLY)
         os.replace(tmp, final)
         _fsync_path(final.parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(final)) from exc
+        raise
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()

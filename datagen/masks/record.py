@@ -95,13 +95,8 @@ def write_files(out: PathLike, files: Mapping[Path, bytes]) -> dict[str, dict]:
 
 
 def write_named(path: PathLike, data: bytes) -> Path:
-    """:func:`monorec.files.write_bytes_atomic`, with the file named in an OSError (a full disk)."""
-    try:
-        return write_bytes_atomic(path, data)
-    except OSError as exc:
-        if exc.filename is None:
-            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
-        raise
+    """:func:`monorec.files.write_bytes_atomic` (an OSError names the file)."""
+    return write_bytes_atomic(path, data)
 
 
 class OutputRecord:

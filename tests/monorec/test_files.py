@@ -94,3 +94,18 @@ def test_files_get_the_mode_the_umask_gives(tmp_path):
 def test_sha256_file(tmp_path):
     (tmp_path / "x").write_bytes(b"abc" * 1000)
     assert sha256_file(tmp_path / "x") == hashlib.sha256(b"abc" * 1000).hexdigest()
+
+
+def test_a_write_error_without_a_file_name_names_the_final_file(tmp_path, monkeypatch):
+    final = tmp_path / "summary.json"
+    real_fsync = os.fsync
+
+    def full_disk(fd):  # ENOSPC surfaces at fsync on many filesystems, with no file name
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    with pytest.raises(OSError) as err:
+        write_text_atomic(final, "{}")
+    monkeypatch.setattr(os, "fsync", real_fsync)
+    assert err.value.errno == 28 and err.value.filename == str(final) and str(final) in str(err.value)
+    assert list(tmp_path.iterdir()) == []  # no temporary file, nothing under the final name

@@ -1,6 +1,7 @@
 """OUT/record.json: entries per task, what a rerun checks, and the files an export declares."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -79,17 +80,15 @@ def test_an_unusable_record_makes_every_output_stale(tmp_path, text):
 def test_a_failed_write_leaves_none_of_the_task_files(tmp_path, monkeypatch):
     import errno
 
-    from datagen.masks import record as rec
-
     out = tmp_path / "out"
-    real = rec.write_bytes_atomic
+    real = Path.write_bytes
 
-    def full_disk(path, data):
-        if path.name.endswith(".json"):
+    def full_disk(path, data):  # the temporary file of the JSON: the disk is full, the error names no file
+        if path.suffix == ".json":
             raise OSError(errno.ENOSPC, "No space left on device")
         return real(path, data)
 
-    monkeypatch.setattr(rec, "write_bytes_atomic", full_disk)
+    monkeypatch.setattr(Path, "write_bytes", full_disk)
     files = {out / "m/000001.npy": b"mask", out / "a/000001.json": b"{}"}
     with pytest.raises(OSError, match="No space left") as err:
         write_files(out, files)
