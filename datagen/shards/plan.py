@@ -22,11 +22,11 @@ from typing import Optional, Sequence
 
 from datagen.config import DataConfig, PipelineConfig, ShardsConfig
 from datagen.errors import DatasetError
-from datagen.masks.outputs import index_mask_path, mask_path
+from datagen.masks.outputs import ignore_path, index_mask_path, mask_path
 from datagen.readers import SequenceReader, open_sequences
 from datagen.readers.depth_targets import check_depth_png_header
 from datagen.shards.layout import ShardLayout
-from datagen.shards.masks import check_masks_exist
+from datagen.shards.masks import check_masks_exist, has_ignore_masks
 from datagen.shards.samples import SampleKey, plan_samples, sample_inputs
 from monorec import data as contract
 from monorec.config import config_hash
@@ -151,6 +151,7 @@ def plan_build(
     if masks is not None:
         masks = Path(masks).resolve()
         check_masks_exist(masks, ((s.sequence, s.frame_id) for s in samples))
+    ignore = masks is not None and has_ignore_masks(masks, ((s.sequence, s.frame_id) for s in samples))
     by_name = {r.name: r for r in readers}
     _check_depth_headers(by_name, samples)
     layout = ShardLayout(
@@ -164,6 +165,7 @@ def plan_build(
         image_compression=config.shards.compression,
         target_compression=config.shards.target_compression,
         compression_level=config.shards.compression_level,
+        ignore=ignore,
     )
     per = config.shards.samples_per_shard
     names = tuple(r.name for r in readers)
@@ -193,10 +195,12 @@ def _check_depth_headers(readers: dict[str, SequenceReader], samples: Sequence[S
 
 
 def shard_inputs(reader: SequenceReader, frame_id: int, layout: ShardLayout, masks: Optional[Path]) -> list[Path]:
-    """The files one sample of a shard is made of: images, depth PNGs and, with masks, its mask files."""
+    """The files one sample of a shard is made of: images, depth PNGs and, with masks, its mask (and ignore) files."""
     paths = sample_inputs(reader, frame_id, layout)
     if masks is not None:
         paths += [mask_path(masks, reader.name, frame_id), index_mask_path(masks, reader.name)]
+        if layout.ignore:
+            paths.append(ignore_path(masks, reader.name, frame_id))
     return paths
 
 
