@@ -229,9 +229,14 @@ def match_instances(
     """:func:`score_instances` then :func:`match_frame`, from per-pixel maps.
 
     Args:
-        instances, moving, evidence: frame t (masks (N, H, W), maps (H, W) bool).
-        previous, following: ``(instances, moving, evidence)`` of t-1 / t+1, or None.
-        iou_threshold, moving_ratio_threshold, min_evidence_pixels: the config values.
+        instances: frame t's instances, masks (N, H, W).
+        moving: (H, W) bool moving map of frame t.
+        evidence: (H, W) bool evidence map of frame t.
+        previous: ``(instances, moving, evidence)`` of t-1, or None.
+        following: ``(instances, moving, evidence)`` of t+1, or None.
+        iou_threshold: ``match.iou_threshold``.
+        moving_ratio_threshold: ``match.moving_ratio_threshold``.
+        min_evidence_pixels: ``moving.min_evidence_pixels``.
     """
 
     def score(frame):

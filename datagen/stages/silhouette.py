@@ -34,12 +34,13 @@ Projections here are exact pinhole projections rounded to the nearest pixel
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 import cv2
 import numpy as np
 import torch
 
+from datagen.config import MovingConfig
 from datagen.stages.types import DepthMaps, Instances
 from datagen.stages.views import KeyframeViews
 from monorec.geometry import project, relative_pose
@@ -62,7 +63,8 @@ def project_pixels(
     """Pinhole projection of keyframe pixels into another camera (:func:`monorec.geometry.project`, float64).
 
     Args:
-        xs, ys: (N,) pixel coordinates in the keyframe.
+        xs: (N,) pixel x coordinates in the keyframe.
+        ys: (N,) pixel y coordinates in the keyframe.
         inverse_depth: (N,) 1/m, positive.
         intrinsics: (4, 4) K (pixels), shared by both cameras.
         transform: (4, 4) keyframe camera to the other camera.
@@ -126,7 +128,7 @@ def silhouette_leave(
         neighbour_instances: per temporal frame (``views.frame_ids`` order) its
             instances, or None when unknown (that frame is not used).
         occluded: (F, H, W) bool, keyframe pixels hidden in each temporal
-            frame (:func:`datagen.stages.moving.occluded_in_frames`), or None.
+            frame (:func:`datagen.stages.moving_occlusion.occluded_in_frames`), or None.
         erosion: pixels removed from each mask's outline first.
         disparity_tolerance: stereo disparity (pixels) a pixel's depth may be
             off by; it leaves only if it does so across that whole interval.
@@ -179,3 +181,36 @@ def silhouette_leave(
             share = np.where(total >= min_pixels, left / np.maximum(total, 1), np.nan)
         best = np.fmax(best, share)
     return best
+
+
+def silhouette_criterion(
+    views: KeyframeViews,
+    depth: DepthMaps,
+    instances: Instances,
+    neighbour_instances: Optional[Mapping[int, Instances]],
+    occluded: Optional[np.ndarray],
+    moving: MovingConfig,
+) -> tuple[np.ndarray, float]:
+    """``moving.silhouette``: the per-instance criterion (leave share, threshold) for instance pooling.
+
+    Args:
+        views: the keyframe and its temporal frames.
+        depth: D_t^S of the keyframe.
+        instances: the keyframe's instances.
+        neighbour_instances: frame id -> instances of temporal frames (frames
+            missing from it are not used).
+        occluded: (F, H, W) bool occlusion test of the moving stage, or None.
+        moving: the ``moving`` section (``silhouette_*`` keys).
+    """
+    others = [None if neighbour_instances is None else neighbour_instances.get(i) for i in views.frame_ids]
+    leave = silhouette_leave(
+        views,
+        depth,
+        instances,
+        others,
+        occluded,
+        erosion=moving.silhouette_erosion,
+        disparity_tolerance=moving.silhouette_disparity_tolerance,
+        min_pixels=moving.silhouette_min_pixels,
+    )
+    return leave, moving.silhouette_threshold

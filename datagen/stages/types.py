@@ -43,6 +43,7 @@ class Instances:
 
     @staticmethod
     def empty(height: int, width: int) -> "Instances":
+        """No instances in a frame of ``height`` x ``width`` pixels."""
         return Instances(np.zeros((0, height, width), bool), (), np.zeros(0, np.float32), np.zeros(0, np.int64))
 
 
@@ -138,6 +139,7 @@ class MatchResult:
 
     @property
     def has_moving_object(self) -> bool:
+        """Whether any instance was accepted (the index mask's entry)."""
         return bool(self.mask.any())
 
 

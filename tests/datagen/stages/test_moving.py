@@ -1,4 +1,4 @@
-"""Moving stage: the vote rule, validity, occlusion test and the full stage on an exact scene."""
+"""Moving stage: the composed stage and each option on an exact scene."""
 
 import numpy as np
 import pytest
@@ -6,58 +6,11 @@ from helpers.mask_scenes import BACK_Z, OBJECT_Z, H, W, scene
 
 from datagen.config import load_pipeline_config
 from datagen.stages.depth_classical import classical_depth
-from datagen.stages.moving import (
-    combine_votes,
-    depth_ratio,
-    inverse_depth_difference,
-    moving_evidence,
-    occluded_in_frames,
-    texture_mask,
-)
+from datagen.stages.moving import moving_evidence
+from datagen.stages.moving_depth_test import inverse_depth_difference
+from datagen.stages.moving_errors import texture_mask
 from datagen.stages.perceptual import SSIMPerceptualError
 from datagen.stages.types import DepthMaps
-
-T, F = True, False
-
-
-def maps(*rows):
-    return tuple(np.array(r, bool).reshape(1, -1) for r in rows)
-
-
-def test_two_of_three_votes_and_evidence():
-    # columns: all hold | two hold | one holds | two hold, one invalid | one holds, two invalid
-    crit = maps([T, T, T, T, T], [T, T, F, T, F], [T, F, F, F, F])
-    valid = maps([T, T, T, T, T], [T, T, T, T, F], [T, T, T, F, F])
-    moving, evidence = combine_votes(crit, valid, min_votes=2, min_valid=2)
-    assert moving[0].tolist() == [T, T, F, T, F]
-    assert evidence[0].tolist() == [T, T, T, T, F]
-
-
-def test_invalid_criteria_never_vote():
-    crit = maps([T, T], [T, T], [T, T])
-    valid = maps([F, T], [F, F], [F, F])
-    moving, evidence = combine_votes(crit, valid, min_votes=2, min_valid=2)
-    assert not moving.any() and not evidence.any()
-
-
-def test_min_valid_one_decides_on_the_single_valid_criterion():
-    crit = maps([T, F, T], [F, F, F], [F, F, F])
-    valid = maps([T, T, T], [F, F, T], [F, F, T])
-    moving, evidence = combine_votes(crit, valid, min_votes=2, min_valid=1)
-    assert moving[0].tolist() == [T, F, F]  # 1 of 1 | 0 of 1 | 1 of 3
-    assert evidence.all()
-
-
-def test_depth_ratio_is_symmetric_and_flags_invalid_depth():
-    d = DepthMaps(
-        temporal=np.array([[2.0, 10.0, 5.0]], np.float32),
-        temporal_valid=np.array([[T, T, F]]),
-        static=np.array([[4.0, 5.0, 5.0]], np.float32),
-        static_valid=np.array([[T, T, T]]),
-    )
-    ratio, valid = depth_ratio(d)
-    assert ratio[0, :2].tolist() == [2.0, 2.0]
-    assert valid[0].tolist() == [T, T, F]
 
 
 @pytest.fixture(scope="module")
@@ -105,33 +58,6 @@ def test_min_reduction_is_at_most_the_mean(cfg, ssim):
     low = moving_evidence(views, depth, ssim, load_pipeline_config(None, ["moving.temporal_reduction=min"]).moving)
     both = mean.temporal_valid & low.temporal_valid
     assert (low.temporal_error[both] <= mean.temporal_error[both] + 1e-6).all()
-
-
-def _known(depth):
-    ok = np.isfinite(depth)
-    d = np.where(ok, depth, 0).astype(np.float32)
-    return DepthMaps(d, ok, d, ok)
-
-
-def test_occlusion_by_a_nearer_surface_in_a_temporal_frame():
-    import torch
-
-    views, depths = scene(every_depth=True)
-    key = _known(depths[1])
-    static = torch.from_numpy(key.static)[None, None]
-    # With the neighbours' true depth, only keyframe points that the box hides in t' are flagged:
-    # a thin strip of wall beside the box.
-    occluded = occluded_in_frames(views, static, [_known(depths[0]), _known(depths[2])], tolerance=0.1)
-    assert occluded.shape == (2, H, W)
-    box = np.abs(depths[1] - OBJECT_Z) < 0.01
-    assert not occluded[:, torch.from_numpy(box)].any()  # the box is in front of everything
-    assert 0 < occluded.float().mean() < 0.1
-    # A neighbour that sees a surface at 2 m everywhere hides every keyframe point; an unknown one nothing.
-    wall = np.full_like(key.static, 2.0)
-    near = DepthMaps(wall, np.ones_like(key.static_valid), wall, np.ones_like(key.static_valid))
-    occluded = occluded_in_frames(views, static, [near, None], tolerance=0.1)
-    assert occluded[0][torch.from_numpy(key.static_valid)].float().mean() > 0.9
-    assert not occluded[1].any()
 
 
 def test_occlusion_option_removes_evidence_of_hidden_points(cfg, ssim):

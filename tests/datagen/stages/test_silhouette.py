@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from datagen.config import load_pipeline_config
-from datagen.stages.moving import instance_votes
+from datagen.stages.moving_votes import instance_votes
 from datagen.stages.silhouette import silhouette_leave
 from datagen.stages.types import DepthMaps, Instances
 from datagen.stages.views import KeyframeViews
