@@ -1,13 +1,21 @@
-"""Accuracy of a moving-object rule, per synthetic seed: the table of docs/mask-rule.md.
+"""Accuracy of a moving-object rule, per synthetic seed: the tables of docs/mask-rule.md.
 
-For each seed, a 12-frame 256 x 512 sequence from ``datagen synth`` (made
-once under ``--data``), ``datagen build-masks`` with ``--config`` and the
-``--set`` overrides (in this process, previews off), then ``datagen
-evaluate`` (docs/evaluation.md). Prints one row per seed (pixel IoU,
-precision, recall; moving recall and parked rejection over instance-frames
-of at least ``--min-pixels`` and over every size; pass = the acceptance
-bar of issue 4) and a summary: seeds passing, worst margin to the bar,
-pooled figures.
+For each seed, a ``--frames`` sequence at ``--size`` from ``datagen synth``
+(made once under ``--data``), ``datagen build-masks`` with ``--config`` and
+the ``--set`` overrides (in this process, previews off), then ``datagen
+evaluate`` (docs/evaluation.md) at every ``--min-pixels`` size limit. Prints,
+per seed suite (the tuning seeds, the test seeds never used for a decision,
+or ``--seeds``), one row per seed: pixel IoU, precision, recall, then moving
+recall and parked rejection over the instance-frames of at least each size
+limit, and whether the seed passes the bar of issue 13 (on the first size
+limit: IoU >= 0.9, moving recall >= 0.85, parked rejection >= 0.95); then
+the seeds passing, the worst margin and the pooled figures.
+
+``--today`` runs the same config a second time with the keys added by issue
+13 at their defaults (today's behaviour) and prints that table too, with
+whether each seed's figures at the largest size limit are not below it (the
+issue's second condition). ``--before KEY=VALUE`` gives that baseline by
+hand instead.
 
 Stage results are cached per seed under ``--work`` (the stage cache keys them
 by the config that affects them), so a sweep over moving or match keys
@@ -18,8 +26,9 @@ recomputes only those stages: the depth of a seed is computed once.
 of them (motion, hard case, size) and the match stage's record (moving
 ratio, evidence pixels, matches): where to look first.
 
-    python benchmarks/mask_rule.py --seeds 0-7,10,13,14 [--config configs/classical.yaml]
-        [--set moving.temporal_reduction=mean ...] [--data DIR] [--work DIR] [--json FILE] [--explain]
+    python benchmarks/mask_rule.py [--config configs/classical.yaml] [--today]
+        [--suite tuning|test|both] [--seeds 0-7,10] [--set moving.temporal_reduction=mean ...]
+        [--frames 24] [--size 256x512] [--min-pixels 20,256] [--data DIR] [--work DIR] [--json FILE] [--explain]
 
 NOTE: the seeds a rule was tuned on say little about other scenes; keep
 some seeds out of every decision and report them separately (docs/mask-rule.md).
@@ -39,20 +48,24 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "configs" / "classical.yaml"
-FRAMES = 12  # every hard case is staged within the first 10 frames (docs/synthetic.md)
+FRAMES = 24  # issue 13's acceptance: 24 frames (every hard case is staged within the first 10)
 SIZE = (256, 512)
 SEQUENCE = "00"
-MIN_PIXELS = 256  # 16 x 16 at 256 x 512, the acceptance test's size limit
-BAR = {"iou": 0.8, "instance_recall": 0.85, "parked_rejection": 0.9}  # issue 4, acceptance 1
-COLUMNS = (
-    "iou",
-    "precision",
-    "recall",
-    "instance_recall",
-    "parked_rejection",
-    "instance_recall_all",
-    "parked_rejection_all",
+MIN_PIXELS = (20, 256)  # the bar's size limit (issue 13), and 16 x 16 at 256 x 512 (issue 4)
+BAR = {"iou": 0.9, "instance_recall": 0.85, "parked_rejection": 0.95}  # issue 13, acceptance 1
+SUITES = {
+    "tuning": (0, 1, 2, 3, 4, 5, 6, 7, 10, 13, 14),  # every decision of docs/mask-rule.md was taken on these
+    "test": (30, 31, 32),  # never used for a decision
+}
+# The keys issue 13 added; their defaults are the behaviour before it (``--today``).
+NEW_KEYS = (
+    "moving.ratio_over",
+    "moving.far_frames",
+    "moving.far_min_flow",
+    "match.track_frames",
 )
+PIXEL_COLUMNS = ("iou", "precision", "recall")
+INSTANCE_COLUMNS = ("instance_recall", "parked_rejection")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -64,21 +77,27 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def dataset(data: Path, seed: int) -> Path:
+def parse_size(text: str) -> tuple[int, int]:
+    """``"256x512"`` -> (256, 512)."""
+    h, _, w = text.partition("x")
+    return int(h), int(w)
+
+
+def dataset(data: Path, seed: int, frames: int, size: tuple[int, int]) -> Path:
     """The seed's synthetic sequence, rendered on first use."""
     from datagen.synth import synthesize
 
-    root = data / f"seed{seed}"
+    root = data / f"f{frames}-{size[0]}x{size[1]}" / f"seed{seed}"
     if not (root / "gt" / SEQUENCE / "instances.json").exists():
-        synthesize(root, frames=FRAMES, seed=seed, size=SIZE)
+        synthesize(root, frames=frames, seed=seed, size=size)
     return root
 
 
-def build(root: Path, out: Path, work: Path, config: Path, overrides: list[str]) -> None:
+def build(root: Path, out: Path, work: Path, config: Path, overrides: list[str], size: tuple[int, int]) -> None:
     """build-masks on sequence 00 in this process, quietly; raises on a non-zero exit."""
     from datagen.cli import main
 
-    sets = [f"workflow.work_dir={work}", "export.previews=false", *overrides]
+    sets = [f"workflow.work_dir={work}", "export.previews=false", f"data.target_size=[{size[0]},{size[1]}]", *overrides]
     args = [
         "build-masks",
         "--config",
@@ -136,62 +155,122 @@ def explain(root: Path, out: Path, min_pixels: int) -> list[str]:
                 f"  frame {frame:2d} {gt['state']:6s} {value} {gt['motion']:14s} {n:6d} px"
                 f" speed {gt['speed']:.2f} plain {int(gt['plain'])} cases {','.join(gt['hard_cases']) or '-':24s}"
                 f" decision {r.get('decision', '?'):9s} ratio {_num(ratio)} evidence {r.get('evidence_pixels', 0)}"
-                f" matches {_num(nb[0])}/{_num(nb[1])}"
+                f" matches {_num(nb[0])}/{_num(nb[1])} track {_num(r.get('mean_ratio'))}"
             )
     return lines
 
 
 def _num(v) -> str:
-    return "-" if v is None else f"{v:.2f}"
+    return "-" if v is None else f"{v:.3f}"
 
 
-def passes(f: dict) -> bool:
+def passes(row: dict, limit: int) -> bool:
+    """The bar of issue 13 on the figures at ``limit`` pixels."""
+    f = {"iou": row["iou"], **{k: row[f"{k}@{limit}"] for k in INSTANCE_COLUMNS}}
     return all(f[k] is not None and f[k] >= bar for k, bar in BAR.items())
+
+
+def margin(row: dict, limit: int) -> float:
+    """The smallest margin to the bar of issue 13 at ``limit`` pixels (negative: below it)."""
+    f = {"iou": row["iou"], **{k: row[f"{k}@{limit}"] for k in INSTANCE_COLUMNS}}
+    return min((f[k] if f[k] is not None else 0.0) - bar for k, bar in BAR.items())
+
+
+def not_below(row: dict, before: dict, limit: int) -> bool:
+    """The instance figures at ``limit`` pixels are not below ``before``'s."""
+    return all(
+        before[f"{k}@{limit}"] is None or (row[f"{k}@{limit}"] or 0.0) >= before[f"{k}@{limit}"] - 1e-9
+        for k in INSTANCE_COLUMNS
+    )
+
+
+def run_suite(args, seeds, overrides: list[str], label: str) -> dict:
+    """Build and evaluate every seed; print the table; return the rows and pooled figures."""
+    from datagen.masks.evaluation import Counts, evaluate_masks
+
+    limits = args.min_pixels
+    columns = [*PIXEL_COLUMNS, *(f"{k}@{m}" for m in limits for k in INSTANCE_COLUMNS)]
+    print(f"\n{label}: config {args.config} {' '.join(overrides)}")
+    print(f"{args.frames} frames at {args.size[0]}x{args.size[1]}; pass = issue 13's bar at >= {limits[0]} px")
+    print("| seed | " + " | ".join(columns) + " | pass |")
+    print("|---" * (len(columns) + 2) + "|")
+    pooled = {m: Counts() for m in limits}
+    rows, notes = {}, []
+    for seed in seeds:
+        root = dataset(args.data, seed, args.frames, args.size)
+        work = args.work / f"f{args.frames}-{args.size[0]}x{args.size[1]}" / f"seed{seed}"
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "masks"
+            build(root, out, work, args.config, overrides, args.size)
+            row = {}
+            for m in limits:
+                result = evaluate_masks(out, root, [SEQUENCE], min_pixels=m)
+                pooled[m].add(result.overall)
+                f = result.overall.figures()
+                row.update({k: f[k] for k in PIXEL_COLUMNS})
+                row.update({f"{k}@{m}": f[k] for k in INSTANCE_COLUMNS})
+            if args.explain:
+                notes += [f"seed {seed}:", *explain(root, out, limits[0])]
+        rows[seed] = row
+        ok = "yes" if passes(row, limits[0]) else "no"
+        print(f"| {seed} | " + " | ".join(_num(row[c]) for c in columns) + f" | {ok} |", flush=True)
+    worst = min(margin(r, limits[0]) for r in rows.values())
+    print(f"passing {sum(passes(r, limits[0]) for r in rows.values())} of {len(rows)}; worst margin {worst:+.3f}")
+    total = {}
+    for m in limits:
+        f = pooled[m].figures()
+        total.update({k: f[k] for k in PIXEL_COLUMNS})
+        total.update({f"{k}@{m}": f[k] for k in INSTANCE_COLUMNS})
+    print("pooled: " + ", ".join(f"{c} {_num(total[c])}" for c in columns))
+    if notes:
+        print("\n".join(notes))
+    return {"overrides": overrides, "seeds": rows, "pooled": total}
+
+
+def today_overrides() -> list[str]:
+    """``KEY=default`` for every key of :data:`NEW_KEYS`: the config as it behaved before issue 13."""
+    from datagen.config import load_pipeline_config
+
+    defaults = load_pipeline_config(None, [])
+    out = []
+    for key in NEW_KEYS:
+        section, name = key.split(".")
+        out.append(f"{key}={getattr(getattr(defaults, section), name)}")
+    return out
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=parse_seeds, required=True, help="e.g. 0-7,10,13,14")
     p.add_argument("--config", type=Path, default=CONFIG)
+    p.add_argument("--suite", choices=("tuning", "test", "both"), default="both")
+    p.add_argument("--seeds", type=parse_seeds, default=None, help="instead of --suite, e.g. 0-7,10,13,14")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--today", action="store_true", help="also run with issue 13's keys at their defaults")
+    p.add_argument("--before", action="append", default=[], metavar="KEY=VALUE", help="the baseline's overrides")
+    p.add_argument("--frames", type=int, default=FRAMES)
+    p.add_argument("--size", type=parse_size, default=SIZE)
     p.add_argument("--data", type=Path, default=Path(tempfile.gettempdir()) / "mask-rule-data")
     p.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "mask-rule-work")
-    p.add_argument("--min-pixels", type=int, default=MIN_PIXELS)
+    p.add_argument("--min-pixels", type=parse_seeds, default=list(MIN_PIXELS), help="size limits, e.g. 20,256")
     p.add_argument("--json", type=Path, default=None, help="write the figures per seed")
-    p.add_argument("--explain", action="store_true", help="list the wrong instance-frames")
+    p.add_argument("--explain", action="store_true", help="list the wrong instance-frames (first size limit)")
     args = p.parse_args()
 
-    from datagen.masks.evaluation import Counts, evaluate_masks
-
-    print(f"config {args.config} {' '.join(args.overrides)}")
-    print("| seed | " + " | ".join(COLUMNS) + " | pass |")
-    print("|---" * (len(COLUMNS) + 2) + "|")
-    pooled, rows, notes = Counts(), {}, []
-    for seed in args.seeds:
-        root = dataset(args.data, seed)
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "masks"
-            build(root, out, args.work / f"seed{seed}", args.config, args.overrides)
-            result = evaluate_masks(out, root, [SEQUENCE], min_pixels=args.min_pixels)
-            if args.explain:
-                notes += [f"seed {seed}:", *explain(root, out, args.min_pixels)]
-        f = result.overall.figures()
-        pooled.add(result.overall)
-        rows[seed] = f
-        print(
-            f"| {seed} | " + " | ".join(_num(f[c]) for c in COLUMNS) + f" | {'yes' if passes(f) else 'no'} |",
-            flush=True,
-        )
-    margin = min(min((f[k] if f[k] is not None else 0.0) - bar for k, bar in BAR.items()) for f in rows.values())
-    print(f"passing {sum(map(passes, rows.values()))} of {len(rows)}; worst margin to the bar {margin:+.3f}")
-    f = pooled.figures()
-    print("pooled: " + ", ".join(f"{c} {_num(f[c])}" for c in COLUMNS))
-    if notes:
-        print("\n".join(notes))
+    suites = {"seeds": args.seeds} if args.seeds else SUITES if args.suite == "both" else {args.suite: SUITES[args.suite]}
+    before = args.before or (today_overrides() if args.today else [])
+    report: dict = {"config": str(args.config), "frames": args.frames, "size": list(args.size), "suites": {}}
+    for name, seeds in suites.items():
+        entry = {"after": run_suite(args, seeds, args.overrides, f"{name} seeds")}
+        if before:
+            entry["before"] = run_suite(args, seeds, [*args.overrides, *before], f"{name} seeds, before")
+            limit = args.min_pixels[-1]
+            worse = [
+                s for s, row in entry["after"]["seeds"].items() if not not_below(row, entry["before"]["seeds"][s], limit)
+            ]
+            print(f"{name} seeds: figures at >= {limit} px below the baseline's on seeds {worse or 'none'}")
+        report["suites"][name] = entry
     if args.json:
-        args.json.write_text(
-            json.dumps({"config": str(args.config), "overrides": args.overrides, "seeds": rows, "pooled": f}, indent=1)
-        )
+        args.json.write_text(json.dumps(report, indent=1))
     return 0
 
 

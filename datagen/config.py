@@ -210,7 +210,13 @@ class MovingConfig:
     depth_ratio_threshold: float = setting(1.5, "t3: max(D_t/D_t^S, D_t^S/D_t) above this is evidence", gt=1)
     min_votes: int = setting(2, "a pixel is moving when at least this many of the 3 criteria hold", ge=1, le=3)
     temporal_reduction: Literal["mean", "min"] = setting("mean", "combine pe_t' over temporal frames (paper: mean)")
-    min_evidence_pixels: int = setting(20, "instances with fewer pixels of valid evidence are undecided", ge=1)
+    min_evidence_pixels: int = setting(
+        20, "instances with fewer pixels of valid evidence have no moving ratio of their own (0 = no minimum)", ge=0
+    )
+    ratio_over: Literal["evidence", "mask"] = setting(
+        "evidence",
+        "denominator of an instance's moving ratio: its pixels with valid evidence, or all its mask pixels (paper)",
+    )
     min_valid_criteria: int = setting(
         2,
         "valid criteria a pixel needs to be decided (paper: 2); below min_votes, all valid ones must hold",
@@ -265,11 +271,20 @@ class MovingConfig:
 class MatchConfig:
     iou_threshold: float = setting(0.25, "minimum IoU with a same-class instance of t-1 / t+1", ge=0, le=1)
     moving_ratio_threshold: float = setting(0.4, "accept when the mean moving-pixel ratio exceeds this", ge=0, le=1)
+    track_frames: int = setting(
+        1,
+        "pool the decision over the instance's track of linked matches to t-k .. t+k (1: t-1, t+1 only, paper)",
+        ge=1,
+        le=16,
+    )
 
 
 @dataclass(frozen=True)
 class ExportConfig:
     previews: bool = setting(True, "write aux/<frame>.png previews")
+    ignore_mask: bool = setting(
+        False, "also write mvobj_ignore/<frame>.npy: the pixels of undecided instances (not in the mask)"
+    )
 
 
 # --------------------------------------------------------- workflow and shards

@@ -2,6 +2,7 @@
 
 ```
 OUT/sequences/<seq>/mvobj_mask/<frame:06d>.npy   (H, W) bool aux mask, target size
+OUT/sequences/<seq>/mvobj_ignore/<frame:06d>.npy (H, W) bool undecided pixels (export.ignore_mask)
 OUT/sequences/<seq>/index_mask.json              {"168": true, ...}, one key per frame processed
 OUT/sequences/<seq>/aux/<frame:06d>.json         every instance and its decision
 OUT/sequences/<seq>/aux/<frame:06d>.png          preview grid
@@ -34,13 +35,14 @@ from typing import Any, Mapping, Optional, Union
 import cv2
 import numpy as np
 
-from datagen.stages.types import InstanceRecord, MatchResult
+from datagen.stages.types import InstanceRecord, MatchResult, TrackMatch
 from monorec.files import write_bytes_atomic
 
 LAYOUT_VERSION = 1
 AUX_SCHEMA_VERSION = 1
 SEQUENCES_DIR = "sequences"
 MASK_DIR = "mvobj_mask"  # the official loader's folder name
+IGNORE_DIR = "mvobj_ignore"  # beside it: pixels of undecided instances (export.ignore_mask)
 INDEX_MASK_NAME = "index_mask"  # use_index_mask=("index_mask",) reads index_mask.json
 AUX_DIR = "aux"
 SUMMARY_FILE = "summary.json"
@@ -69,6 +71,11 @@ def _frame_name(frame_id: int, suffix: str) -> str:
 def mask_path(out: PathLike, sequence: str, frame_id: int) -> Path:
     """``OUT/sequences/<seq>/mvobj_mask/<frame:06d>.npy``."""
     return sequence_dir(out, sequence) / MASK_DIR / _frame_name(frame_id, ".npy")
+
+
+def ignore_path(out: PathLike, sequence: str, frame_id: int) -> Path:
+    """``OUT/sequences/<seq>/mvobj_ignore/<frame:06d>.npy``."""
+    return sequence_dir(out, sequence) / IGNORE_DIR / _frame_name(frame_id, ".npy")
 
 
 def index_mask_path(out: PathLike, sequence: str) -> Path:
@@ -146,9 +153,38 @@ def write_mask(
     """Write the aux mask of a frame as an (H, W) bool ``.npy``.
 
     Args:
+        out: the output root.
+        sequence: the sequence name.
+        frame_id: the frame.
         mask: (H, W) bool (or 0/1 integers), the union of accepted instances.
         target_hw: when given, the mask must have this shape.
     """
+    return _write_bool_map(mask_path(out, sequence, frame_id), mask, target_hw)
+
+
+def write_ignore(
+    out: PathLike, sequence: str, frame_id: int, ignore: np.ndarray, target_hw: Optional[tuple[int, int]] = None
+) -> Path:
+    """Write the ignore mask of a frame (``mvobj_ignore``) as an (H, W) bool ``.npy``, like :func:`write_mask`.
+
+    Args:
+        out: the output root.
+        sequence: the sequence name.
+        frame_id: the frame.
+        ignore: (H, W) bool, the pixels of the frame's undecided instances that
+            are not in its aux mask (:func:`datagen.stages.matching.undecided_pixels`).
+        target_hw: when given, the mask must have this shape.
+    """
+    return _write_bool_map(ignore_path(out, sequence, frame_id), ignore, target_hw)
+
+
+def read_ignore(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
+    """(H, W) bool ignore mask of a frame."""
+    return load_mask_file(ignore_path(out, sequence, frame_id))
+
+
+def _write_bool_map(path: Path, mask: np.ndarray, target_hw: Optional[tuple[int, int]]) -> Path:
+    """``np.save`` of an (H, W) bool map at ``path``, atomically; 0/1 integers are accepted."""
     mask = np.asarray(mask)
     if mask.ndim != 2:
         raise ValueError(f"mask must be (H, W), got shape {mask.shape}")
@@ -160,7 +196,7 @@ def write_mask(
         mask = mask.astype(bool)
     buf = io.BytesIO()
     np.save(buf, np.ascontiguousarray(mask), allow_pickle=False)
-    return write_bytes_atomic(mask_path(out, sequence, frame_id), buf.getvalue())
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def read_mask(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
@@ -269,7 +305,7 @@ def _record(r: InstanceRecord) -> dict:
     def match(m, ratio):
         return None if m is None else {"id": int(m[0]), "iou": float(m[1]), "moving_ratio": ratio}
 
-    return {
+    doc = {
         "id": r.id,
         "class": r.cls,
         "score": r.score,
@@ -282,6 +318,9 @@ def _record(r: InstanceRecord) -> dict:
         "mean_ratio": r.mean_ratio,
         "decision": r.decision,
     }
+    if r.track is not None:  # only with match.track_frames > 1: today's files are unchanged
+        doc["track"] = [{"frame": m.frame, "id": m.id, "iou": m.iou, "moving_ratio": m.moving_ratio} for m in r.track]
+    return doc
 
 
 def write_aux(
@@ -328,6 +367,9 @@ def records_from_aux(doc: Mapping[str, Any]) -> tuple[InstanceRecord, ...]:
             moving_pixels=r["moving_pixels"],
             match_prev_ratio=None if r["match_prev"] is None else r["match_prev"]["moving_ratio"],
             match_next_ratio=None if r["match_next"] is None else r["match_next"]["moving_ratio"],
+            track=None
+            if "track" not in r
+            else tuple(TrackMatch(m["frame"], m["id"], m["iou"], m["moving_ratio"]) for m in r["track"]),
         )
         for r in doc["instances"]
     )

@@ -61,7 +61,7 @@ from datagen.masks.stage_results import (
 )
 from datagen.masks.summary import FrameProblem
 from datagen.run_resources import sequence_reader
-from datagen.stages.matching import match_instances
+from datagen.stages.matching import decide_keyframe, undecided_pixels
 from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence
 from datagen.stages.views import KeyframeViews
 from datagen.threads import run_threads
@@ -70,8 +70,6 @@ from monorec.frames import frame_offsets
 from workflows.stage import SEQUENCE_SCOPE, StageInput, StageSpec
 
 STAGES = ("instances", "depth", "moving", "match", "export")
-MATCH_OFFSETS = (-1, 0, 1)  # t-1, t, t+1 (times the dilation)
-MATCH_NEIGHBOURS = tuple(o for o in MATCH_OFFSETS if o != 0)  # optional: sequence ends, failed neighbours
 NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of temporal frames
 STAGE_VERSION = "1"
 
@@ -120,13 +118,19 @@ def plan_frames(
     return frames, skipped
 
 
+def match_neighbours(config: PipelineConfig) -> tuple[int, ...]:
+    """The match stage's neighbour offsets (times the dilation): t-1, t+1, or t-k .. t+k for ``match.track_frames``."""
+    return tuple(sorted(s * o for o in range(1, config.match.track_frames + 1) for s in (-1, 1)))
+
+
 def frames_used(reader: Any, frames: Sequence[int], config: PipelineConfig) -> list[int]:
     """Every frame the run reads for ``frames``: themselves, temporal frames and match neighbours."""
     used = set(frames)
     available = set(reader.frame_ids)
     for f in frames:
         used.update(neighbour_ids(reader, f, config))
-        used.update(f + o * config.data.dilation for o in MATCH_OFFSETS if f + o * config.data.dilation in available)
+        used.update(f + o * config.data.dilation for o in match_neighbours(config))
+    used &= available
     return sorted(used)
 
 
@@ -270,27 +274,13 @@ def compute_moving(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> M
 
 
 def compute_match(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> FrameDecision:
-    """Match the keyframe's instances with t-1 and t+1 and decide each one."""
-    cfg = ctx.config
-    step = cfg.data.dilation
-
-    def frame(f: int):
-        if ("instances", f) not in inputs or ("moving", f) not in inputs:
-            return None  # a sequence end, or a neighbour whose stage failed
-        ev = inputs[("moving", f)]
-        return inputs[("instances", f)], ev.moving, ev.evidence
-
-    previous, following = frame_id - step, frame_id + step
-    before, after = frame(previous), frame(following)
-    result = match_instances(
-        *frame(frame_id),
-        previous=before,
-        following=after,
-        iou_threshold=cfg.match.iou_threshold,
-        moving_ratio_threshold=cfg.match.moving_ratio_threshold,
-        min_evidence_pixels=cfg.moving.min_evidence_pixels,
-    )
-    return FrameDecision(result, previous if before is not None else None, following if after is not None else None)
+    """Match the keyframe's instances with t-1 and t+1 (and their track to t-k, t+k) and decide each one."""
+    frames = {
+        f: (inputs[("instances", f)], ev)
+        for (s, f), ev in inputs.items()
+        if s == "moving" and ("instances", f) in inputs
+    }
+    return decide_keyframe(frames, frame_id, ctx.config.data.dilation, ctx.config.moving, ctx.config.match)
 
 
 def backends(config: PipelineConfig) -> dict[str, str]:
@@ -323,6 +313,9 @@ def compute_export(ctx: Any, sequence: str, frame_id: None, inputs: Mapping) -> 
         decision: FrameDecision = inputs[("match", f)]
         outputs.write_mask(out, sequence, f, decision.result.mask, cfg.data.target_size)
         outputs.write_aux(out, sequence, f, decision.result, decision.previous, decision.next, extra)
+        if cfg.export.ignore_mask:
+            ignore = undecided_pixels(decision.result, inputs[("instances", f)])
+            outputs.write_ignore(out, sequence, f, ignore, cfg.data.target_size)
         if cfg.export.previews:
             outputs.write_preview(out, sequence, f, preview(ctx, sequence, f, decision, inputs))
         index[f] = decision.result.has_moving_object
@@ -367,9 +360,12 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
         moving_inputs.append(StageInput("instances"))
     if config.moving.silhouette:
         moving_inputs.append(StageInput("instances", offsets, optional=True))
+    neighbours = match_neighbours(config)  # optional: sequence ends, failed neighbours
     export_inputs = [StageInput("match", optional=True)]
     if config.export.previews:
         export_inputs += [StageInput(s, optional=True) for s in ("instances", "depth", "moving")]
+    elif config.export.ignore_mask:
+        export_inputs.append(StageInput("instances", optional=True))
     return [
         StageSpec(
             "instances",
@@ -406,10 +402,10 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
             (
                 StageInput("instances"),
                 StageInput("moving"),
-                StageInput("instances", MATCH_NEIGHBOURS, optional=True),
-                StageInput("moving", MATCH_NEIGHBOURS, optional=True),
+                StageInput("instances", neighbours, optional=True),
+                StageInput("moving", neighbours, optional=True),
             ),
-            ("match", "moving.min_evidence_pixels"),
+            ("match", "moving.min_evidence_pixels", "moving.ratio_over"),
             compute_match,
             save_decision,
             load_decision,

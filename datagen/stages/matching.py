@@ -3,15 +3,23 @@
 Each instance of frame t is matched with the instances of t-1 and of t+1 of
 the same class whose IoU with it is at least ``match.iou_threshold`` (the best
 one per neighbouring frame). Its moving ratio is its moving pixels over its
-pixels with valid evidence; an instance with fewer than
-``moving.min_evidence_pixels`` evidence pixels has no ratio of its own and is
-left to its matches. It is accepted as moving when the mean ratio of itself
-and its matches (those that have a ratio) exceeds
+pixels with valid evidence (``moving.ratio_over: evidence``) or over all its
+pixels (``mask``, the paper's "more than 40% moving pixels"); an instance
+with fewer than ``moving.min_evidence_pixels`` evidence pixels has no ratio
+of its own and is left to its matches. It is accepted as moving when the
+mean ratio of itself and its matches (those that have a ratio) exceeds
 ``match.moving_ratio_threshold``; when none of them has a ratio it is
 *undecided*: recorded as such, not in the mask, never silently static. At a
 sequence end only the existing neighbour is used.
 
-Two steps, so a runner scores each frame once and reuses it as t-1, t, t+1:
+``match.track_frames: k`` (default 1: t-1, t+1 only) pools the decision over
+the instance's track: the matches are followed frame by frame to t-k and t+k
+(:func:`linked_matches`: the match of the match, same class, same IoU
+threshold, until a frame has none), and the mean runs over every ratio on the
+track. A small or far object whose evidence is short in some frames is then
+decided by the frames that have it, and one noisy frame is outvoted.
+
+Two steps, so a runner scores each frame once and reuses it as t-k..t+k:
 :func:`score_instances` (per frame) and :func:`match_frame` (per keyframe).
 :func:`match_instances` does both from per-pixel maps.
 """
@@ -19,11 +27,12 @@ Two steps, so a runner scores each frame once and reuses it as t-1, t, t+1:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from datagen.stages.types import InstanceRecord, Instances, MatchResult
+from datagen.config import MatchConfig, MovingConfig
+from datagen.stages.types import FrameDecision, InstanceRecord, Instances, MatchResult, MovingEvidence, TrackMatch
 
 MOVING = "moving"
 STATIC = "static"
@@ -40,14 +49,17 @@ class ScoredInstances:
         instances: the frame's instances (N of them).
         evidence_pixels: (N,) int64 instance pixels with valid evidence.
         moving_pixels: (N,) int64 instance pixels with valid evidence that move.
-        ratios: (N,) float64 moving / evidence pixels; NaN where an instance has
-            fewer than the minimum evidence pixels (no ratio of its own).
+        ratios: (N,) float64 moving pixels over evidence (or mask) pixels; NaN
+            where an instance has fewer than the minimum evidence pixels (no
+            ratio of its own).
+        frame_id: the frame's id (recorded in track matches), None when unknown.
     """
 
     instances: Instances
     evidence_pixels: np.ndarray
     moving_pixels: np.ndarray
     ratios: np.ndarray
+    frame_id: Optional[int] = None
 
     def __post_init__(self) -> None:
         n = len(self.instances)
@@ -62,7 +74,13 @@ class ScoredInstances:
 
 
 def score_instances(
-    instances: Instances, moving: np.ndarray, evidence: np.ndarray, *, min_evidence_pixels: int
+    instances: Instances,
+    moving: np.ndarray,
+    evidence: np.ndarray,
+    *,
+    min_evidence_pixels: int,
+    ratio_over: str = "evidence",
+    frame_id: Optional[int] = None,
 ) -> ScoredInstances:
     """Count each instance's evidence and moving pixels.
 
@@ -71,7 +89,11 @@ def score_instances(
         moving: (H, W) bool moving-pixel map (``MovingEvidence.moving``).
         evidence: (H, W) bool, pixels with valid evidence (``MovingEvidence.evidence``);
             moving pixels without evidence do not count.
-        min_evidence_pixels: below this many evidence pixels an instance has no ratio.
+        min_evidence_pixels: below this many evidence pixels an instance has no
+            ratio (0: no minimum).
+        ratio_over: ``evidence`` (the ratio's denominator is the instance's
+            evidence pixels) or ``mask`` (all its pixels, the paper).
+        frame_id: the frame's id, kept in the result.
 
     Returns:
         :class:`ScoredInstances`.
@@ -80,16 +102,22 @@ def score_instances(
     for name, m in (("moving", moving), ("evidence", evidence)):
         if m.shape != hw or m.dtype != bool:
             raise ValueError(f"{name} must be a {hw} bool map like the instance masks, got {m.shape} {m.dtype}")
-    if min_evidence_pixels < 1:
-        raise ValueError(f"min_evidence_pixels must be >= 1, got {min_evidence_pixels}")
+    if min_evidence_pixels < 0:
+        raise ValueError(f"min_evidence_pixels must be >= 0, got {min_evidence_pixels}")
     flat = _flat(instances.masks)
     dtype = flat.dtype
     evidence_px = np.rint(flat @ evidence.reshape(-1).astype(dtype)).astype(np.int64)
     moving_px = np.rint(flat @ (moving & evidence).reshape(-1).astype(dtype)).astype(np.int64)
+    if ratio_over == "evidence":
+        denominator = evidence_px
+    elif ratio_over == "mask":
+        denominator = np.rint(flat.sum(axis=1, dtype=np.float64)).astype(np.int64)
+    else:
+        raise ValueError(f"unknown moving.ratio_over {ratio_over!r}")
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratios = moving_px / evidence_px.astype(np.float64)
+        ratios = moving_px / denominator.astype(np.float64)
     ratios[evidence_px < min_evidence_pixels] = np.nan
-    return ScoredInstances(instances, evidence_px, moving_px, ratios)
+    return ScoredInstances(instances, evidence_px, moving_px, ratios, frame_id)
 
 
 def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -137,6 +165,36 @@ def best_matches(current: Instances, other: Instances, *, iou_threshold: float) 
     return np.where(ok, index, -1).astype(np.int64), np.where(ok, best, 0.0)
 
 
+def linked_matches(
+    current: Instances, chain: Sequence[Optional[Instances]], *, iou_threshold: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Follow every instance of t along ``chain`` (frames t+-1, t+-2, ... in that order).
+
+    The link into ``chain[s]`` is the :func:`best_matches` match, in
+    ``chain[s]``, of the instance reached in ``chain[s-1]`` (of t itself for
+    ``s = 0``). A track ends at the first frame without a match (or a None
+    frame: absent, or its stage failed).
+
+    Returns:
+        index: (S, N) int64, the instance reached in each frame, -1 once the track has ended.
+        iou: (S, N) float64, the IoU of each link (0 once ended).
+    """
+    n = len(current)
+    index = np.full((len(chain), n), -1, np.int64)
+    iou = np.zeros((len(chain), n), np.float64)
+    here, reached = current, np.arange(n)
+    for s, other in enumerate(chain):
+        if other is None:
+            break
+        best, best_iou = best_matches(here, other, iou_threshold=iou_threshold)
+        alive = reached >= 0
+        safe = np.where(alive, reached, 0)
+        index[s] = np.where(alive, best[safe] if len(best) else -1, -1)
+        iou[s] = np.where(index[s] >= 0, best_iou[safe] if len(best) else 0.0, 0.0)
+        here, reached = other, index[s]
+    return index, iou
+
+
 def match_frame(
     current: ScoredInstances,
     previous: Optional[ScoredInstances] = None,
@@ -144,6 +202,8 @@ def match_frame(
     *,
     iou_threshold: float,
     moving_ratio_threshold: float,
+    earlier: Optional[Sequence[Optional[ScoredInstances]]] = None,
+    later: Optional[Sequence[Optional[ScoredInstances]]] = None,
 ) -> MatchResult:
     """Decide every instance of frame t and build its auxiliary mask.
 
@@ -154,18 +214,23 @@ def match_frame(
         iou_threshold: ``match.iou_threshold``.
         moving_ratio_threshold: ``match.moving_ratio_threshold``; accepted when
             the mean ratio is strictly above it.
+        earlier: for track pooling, those of t-2, t-3, ... (outwards; None
+            where absent); None: no track pooling (records carry no track).
+        later: the same for t+2, t+3, ...
 
     Returns:
         :class:`MatchResult`: (H, W) bool union of the accepted instances and one
         :class:`InstanceRecord` per instance of t, in instance order.
     """
     inst = current.instances
-    matches = []
-    for other in (previous, following):
-        if other is None:
-            matches.append(None)
-        else:
-            matches.append((other, *best_matches(inst, other.instances, iou_threshold=iou_threshold)))
+    tracking = earlier is not None or later is not None
+    sides = []  # per side: (frames outwards from t+-1, index (S, N), iou (S, N))
+    for near, far in ((previous, earlier), (following, later)):
+        frames = [near, *(far or ())]
+        index, iou = linked_matches(
+            inst, [None if f is None else f.instances for f in frames], iou_threshold=iou_threshold
+        )
+        sides.append((frames, index, iou))
 
     records = []
     accepted = np.zeros(len(inst), bool)
@@ -174,18 +239,27 @@ def match_frame(
         ratios = [own] if own is not None else []
         found: list[Optional[tuple[int, float]]] = []
         found_ratios: list[Optional[float]] = []
-        for m in matches:
-            if m is None or m[1][i] < 0:
+        for frames, index, iou in sides:
+            j = int(index[0, i])
+            if j < 0:
                 found.append(None)
                 found_ratios.append(None)
                 continue
-            other, index, iou = m
-            j = int(index[i])
-            r = other.ratio(j)
-            found.append((int(other.instances.ids[j]), float(iou[i])))
+            r = frames[0].ratio(j)
+            found.append((int(frames[0].instances.ids[j]), float(iou[0, i])))
             found_ratios.append(r)
             if r is not None:
                 ratios.append(r)
+        track = []
+        for frames, index, iou in sides:
+            for s in range(1, len(frames)):
+                j = int(index[s, i])
+                if j < 0:
+                    break
+                r = frames[s].ratio(j)
+                track.append(TrackMatch(frames[s].frame_id, int(frames[s].instances.ids[j]), float(iou[s, i]), r))
+                if r is not None:
+                    ratios.append(r)
         mean = float(np.mean(ratios)) if ratios else None
         if mean is None:
             decision = UNDECIDED
@@ -209,10 +283,78 @@ def match_frame(
                 moving_pixels=int(current.moving_pixels[i]),
                 match_prev_ratio=found_ratios[0],
                 match_next_ratio=found_ratios[1],
+                track=tuple(track) if tracking else None,
             )
         )
     mask = inst.masks[accepted].any(axis=0) if accepted.any() else np.zeros(inst.masks.shape[1:], bool)
     return MatchResult(mask=mask, records=tuple(records))
+
+
+def decide_keyframe(
+    frames: Mapping[int, tuple[Instances, MovingEvidence]],
+    frame_id: int,
+    step: int,
+    moving: MovingConfig,
+    match: MatchConfig,
+) -> FrameDecision:
+    """The match stage of one keyframe: score t and its neighbours, match, decide.
+
+    Args:
+        frames: frame id -> (instances, moving evidence) of t and of the
+            neighbours that exist (t-1, t+1, or t-k .. t+k with
+            ``match.track_frames``; a missing one is a sequence end or a failed stage).
+        frame_id: t.
+        step: the frame-id step between neighbours (``data.dilation``).
+        moving: the ``moving`` section (``min_evidence_pixels``, ``ratio_over``).
+        match: the ``match`` section.
+    """
+
+    def scored(f: int) -> Optional[ScoredInstances]:
+        if f not in frames:
+            return None
+        inst, ev = frames[f]
+        return score_instances(
+            inst,
+            ev.moving,
+            ev.evidence,
+            min_evidence_pixels=moving.min_evidence_pixels,
+            ratio_over=moving.ratio_over,
+            frame_id=f,
+        )
+
+    previous, following = frame_id - step, frame_id + step
+    before, after = scored(previous), scored(following)
+    track = {}
+    if match.track_frames > 1:
+        far = range(2, match.track_frames + 1)
+        track = {
+            "earlier": [scored(frame_id - o * step) for o in far],
+            "later": [scored(frame_id + o * step) for o in far],
+        }
+    result = match_frame(
+        scored(frame_id),
+        before,
+        after,
+        iou_threshold=match.iou_threshold,
+        moving_ratio_threshold=match.moving_ratio_threshold,
+        **track,
+    )
+    return FrameDecision(result, previous if before is not None else None, following if after is not None else None)
+
+
+def undecided_pixels(result: MatchResult, instances: Instances) -> np.ndarray:
+    """(H, W) bool: the pixels of the undecided instances of a frame that are not in its aux mask.
+
+    Args:
+        result: the frame's match result (records in instance order).
+        instances: the frame's instances, the ones ``result`` decided.
+    """
+    if len(result.records) != len(instances):
+        raise ValueError(f"{len(result.records)} records for {len(instances)} instances")
+    undecided = np.array([r.decision == UNDECIDED for r in result.records], bool)
+    if not undecided.any():
+        return np.zeros(instances.masks.shape[1:], bool)
+    return instances.masks[undecided].any(axis=0) & ~result.mask
 
 
 def match_instances(
@@ -225,6 +367,7 @@ def match_instances(
     iou_threshold: float,
     moving_ratio_threshold: float,
     min_evidence_pixels: int,
+    ratio_over: str = "evidence",
 ) -> MatchResult:
     """:func:`score_instances` then :func:`match_frame`, from per-pixel maps.
 
@@ -237,12 +380,13 @@ def match_instances(
         iou_threshold: ``match.iou_threshold``.
         moving_ratio_threshold: ``match.moving_ratio_threshold``.
         min_evidence_pixels: ``moving.min_evidence_pixels``.
+        ratio_over: ``moving.ratio_over``.
     """
 
     def score(frame):
         if frame is None:
             return None
-        return score_instances(*frame, min_evidence_pixels=min_evidence_pixels)
+        return score_instances(*frame, min_evidence_pixels=min_evidence_pixels, ratio_over=ratio_over)
 
     return match_frame(
         score((instances, moving, evidence)),

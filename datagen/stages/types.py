@@ -90,6 +90,23 @@ class MovingEvidence:
 
 
 @dataclass(frozen=True)
+class TrackMatch:
+    """A linked match of an instance beyond t-1 / t+1 (``match.track_frames``).
+
+    Attributes:
+        frame: the frame id of the match (None when the runner did not say).
+        id: the matched instance's id in that frame.
+        iou: the IoU of the link into that frame (with the match one frame nearer t).
+        moving_ratio: that instance's own moving ratio, None when it has none.
+    """
+
+    frame: Optional[int]
+    id: int
+    iou: float
+    moving_ratio: Optional[float]
+
+
+@dataclass(frozen=True)
 class InstanceRecord:
     """The decision on one instance of frame t (what aux/<frame>.json lists).
 
@@ -99,8 +116,9 @@ class InstanceRecord:
         score: detection score.
         pixels: instance pixels.
         evidence_pixels: pixels with valid evidence.
-        moving_ratio: moving pixels / evidence pixels, None when the instance has too
-            few evidence pixels (left to its matches).
+        moving_ratio: moving pixels over evidence pixels (or over all its pixels,
+            ``moving.ratio_over: mask``), None when the instance has too few
+            evidence pixels (left to its matches).
         match_prev, match_next: ``(id, IoU)`` of the matched instance in t-1 / t+1, or None.
         mean_ratio: mean moving ratio over the instance and its matches, None when
             none of them has enough evidence.
@@ -108,6 +126,9 @@ class InstanceRecord:
         moving_pixels: moving pixels among the evidence pixels.
         match_prev_ratio, match_next_ratio: the moving ratio of the matched
             instance in t-1 / t+1 (None when unmatched or without a ratio).
+        track: the linked matches beyond t-1 / t+1 (t-2, t-3, ... then t+2,
+            t+3, ...) whose ratios ``mean_ratio`` also averages; None when
+            the decision was not pooled over a track (``match.track_frames: 1``).
     """
 
     id: int
@@ -123,6 +144,7 @@ class InstanceRecord:
     moving_pixels: int = 0
     match_prev_ratio: Optional[float] = None
     match_next_ratio: Optional[float] = None
+    track: Optional[tuple[TrackMatch, ...]] = None
 
 
 @dataclass(frozen=True)

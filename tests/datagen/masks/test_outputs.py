@@ -2,13 +2,14 @@
 
 import json
 import os
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
 from datagen.masks import outputs as mio
-from datagen.stages.types import InstanceRecord, MatchResult
+from datagen.stages.types import InstanceRecord, MatchResult, TrackMatch
 
 H, W = 8, 12
 
@@ -122,6 +123,38 @@ def test_aux_document(tmp_path):
     assert back[0].match_prev == (1001, 0.912346) and back[1].match_next == (1005, 0.5)
     with pytest.raises(ValueError, match="clashes"):
         mio.aux_document("07", 1, r, None, None, extra={"frame_id": 3})
+
+
+def test_aux_track_only_with_track_pooling():
+    r = result()
+    plain = mio.aux_document("07", 168, r, 167, 169)
+    assert all("track" not in rec for rec in plain["instances"])  # match.track_frames 1: today's documents
+    track = (TrackMatch(166, 1001, 0.8, 1.0), TrackMatch(170, 1001, 0.7, None))
+    records = (replace(r.records[0], track=track), replace(r.records[1], track=()), r.records[2])
+    doc = mio.aux_document("07", 168, MatchResult(r.mask, records), 167, 169)
+    assert doc["instances"][0]["track"] == [
+        {"frame": 166, "id": 1001, "iou": 0.8, "moving_ratio": 1.0},
+        {"frame": 170, "id": 1001, "iou": 0.7, "moving_ratio": None},
+    ]
+    assert doc["instances"][1]["track"] == [] and "track" not in doc["instances"][2]
+    back = mio.records_from_aux(json.loads(mio.canonical_json(doc)))
+    assert back[0].track == track and back[1].track == () and back[2].track is None
+
+
+def test_ignore_mask_beside_the_mask(tmp_path):
+    assert mio.ignore_path(tmp_path, "07", 168) == tmp_path / "sequences/07/mvobj_ignore/000168.npy"
+    ignore = np.zeros((H, W), bool)
+    ignore[5:7, 0:4] = True
+    path = mio.write_ignore(tmp_path, "07", 168, ignore, (H, W))
+    loaded = np.load(path)
+    assert loaded.dtype == bool and np.array_equal(loaded, ignore)
+    assert np.array_equal(mio.read_ignore(tmp_path, "07", 168), ignore)
+    assert path.read_bytes() == mio.write_ignore(tmp_path / "b", "07", 168, ignore).read_bytes()
+    with pytest.raises(ValueError, match="target size"):
+        mio.write_ignore(tmp_path, "07", 1, ignore, (H + 1, W))
+    # The mask folder (what the official loader lists) holds masks only.
+    mio.write_mask(tmp_path, "07", 168, result().mask)
+    assert list(mio.list_masks(tmp_path, "07")) == [168]
 
 
 def test_canonical_json():

@@ -64,3 +64,50 @@ def test_specs_declare_only_the_inputs_the_config_needs():
     specs = mp.mask_specs(load_pipeline_config(None, []))
     assert [s.name for s in specs] == list(mp.STAGES)
     assert specs[-1].scope == "sequence"
+
+
+def test_track_pooling_and_ignore_mask_inputs():
+    def inputs(overrides):
+        specs = {s.name: s for s in mp.mask_specs(load_pipeline_config(None, overrides))}
+        return {name: [(i.stage, i.offsets) for i in s.inputs] for name, s in specs.items()}
+
+    track = inputs(["match.track_frames=3", "export.previews=false", "export.ignore_mask=true"])
+    assert track["match"][2:] == [("instances", (-3, -2, -1, 1, 2, 3)), ("moving", (-3, -2, -1, 1, 2, 3))]
+    assert track["export"] == [("match", (0,)), ("instances", (0,))]
+    cfg = load_pipeline_config(None, SIZE + ["match.track_frames=3"])
+    assert mp.match_neighbours(cfg) == (-3, -2, -1, 1, 2, 3)
+
+
+def test_frames_used_include_the_track(tmp_path):
+    reader = reader_of(tmp_path, (0, 1, 2, 3, 4, 5, 6))
+    cfg = load_pipeline_config(None, SIZE + ["match.track_frames=2"])
+    assert mp.frames_used(reader, (1,), cfg) == [0, 1, 2, 3]
+
+
+def test_ignore_mask_holds_the_undecided_instances(tmp_path):
+    import json
+
+    import numpy as np
+    from helpers.mask_cli import FRAMES, SEED, SIZE as SMALL_SIZE, build
+
+    from datagen.masks import outputs
+    from datagen.readers.instances import read_instance_png
+    from datagen.synth import synthesize
+
+    dataset = tmp_path / "synth"
+    synthesize(dataset, frames=FRAMES, seed=SEED, size=SMALL_SIZE)
+    out = tmp_path / "out"
+    # A high evidence minimum leaves many instances undecided at this size.
+    sets = ["export.ignore_mask=true", "export.previews=false", "moving.min_evidence_pixels=60"]
+    assert build(dataset, out, *[a for s in sets for a in ("--set", s)]) == 0
+    undecided_frames = 0
+    for frame in range(FRAMES):
+        ignore = np.load(outputs.ignore_path(out, "00", frame))
+        mask = outputs.read_mask(out, "00", frame)
+        assert ignore.dtype == bool and ignore.shape == SMALL_SIZE and not (ignore & mask).any()
+        doc = json.loads(outputs.aux_json_path(out, "00", frame).read_text())
+        labels = read_instance_png(dataset / "sequences/00/instances" / f"{frame:06d}.png")
+        undecided = [r["id"] for r in doc["instances"] if r["decision"] == "undecided"]
+        assert np.array_equal(ignore, np.isin(labels, undecided) & ~mask)
+        undecided_frames += bool(undecided)
+    assert undecided_frames > 0

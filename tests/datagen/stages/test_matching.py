@@ -4,11 +4,14 @@ import numpy as np
 import pytest
 
 from datagen.stages.matching import (
+    ScoredInstances,
     best_matches,
     iou_matrix,
+    linked_matches,
     match_frame,
     match_instances,
     score_instances,
+    undecided_pixels,
 )
 from datagen.stages.types import Instances
 
@@ -181,3 +184,74 @@ def test_bad_maps():
         score_instances(inst, np.zeros((H, W), np.uint8), np.ones((H, W), bool), min_evidence_pixels=1)
     with pytest.raises(ValueError, match="different sizes"):
         iou_matrix(inst.masks, np.zeros((1, 3, 3), bool))
+
+
+def test_ratio_over_mask_counts_every_instance_pixel():
+    mask = box(0, 10, 0, 10)  # 100 pixels
+    inst = instances([mask], ["car"])
+    evidence = np.zeros((H, W), bool)
+    evidence[0:5, 0:10] = True  # 50 evidence pixels
+    moving = evidence.copy()
+    moving[0:2, 0:10] = False  # 30 moving pixels with evidence
+    over_evidence = score_instances(inst, moving, evidence, min_evidence_pixels=20)
+    over_mask = score_instances(inst, moving, evidence, min_evidence_pixels=20, ratio_over="mask")
+    assert over_evidence.ratios.tolist() == [0.6] and over_mask.ratios.tolist() == [0.3]
+    # The evidence minimum still applies; 0 means none (then any instance has a ratio over its mask).
+    assert np.isnan(score_instances(inst, moving, evidence, min_evidence_pixels=51, ratio_over="mask").ratios[0])
+    blind = score_instances(inst, moving, np.zeros((H, W), bool), min_evidence_pixels=0, ratio_over="mask")
+    assert blind.ratios.tolist() == [0.0]
+    assert np.isnan(score_instances(inst, moving, np.zeros((H, W), bool), min_evidence_pixels=0).ratios[0])
+    with pytest.raises(ValueError, match="ratio_over"):
+        score_instances(inst, moving, evidence, min_evidence_pixels=0, ratio_over="pixels")
+
+
+def test_linked_matches_follow_the_track_until_it_ends():
+    # An object drifting 2 columns per frame; in t+3 it is gone, in t+4 back (the track has ended).
+    frames = [instances([box(2, 8, 2 + 2 * s, 10 + 2 * s)], ["car"], ids=[10 + s]) for s in range(5)]
+    frames[3] = instances([box(14, 18, 0, 4)], ["car"], ids=[99])
+    index, iou = linked_matches(frames[0], frames[1:], iou_threshold=0.25)
+    assert index[:, 0].tolist() == [0, 0, -1, -1]
+    assert iou[0, 0] == pytest.approx(36 / 60) and iou[2, 0] == 0.0
+    # A missing frame ends every track there.
+    index, _ = linked_matches(frames[0], [frames[1], None, frames[2]], iou_threshold=0.25)
+    assert index[:, 0].tolist() == [0, -1, -1]
+
+
+def test_track_pooling_averages_over_linked_matches():
+    mask = box(2, 12, 2, 12)
+
+    def frame(ratio, f, evidence=None):
+        s = scored([mask], ["car"], [ratio], ids=[100 + f], evidence=evidence)
+        return ScoredInstances(s.instances, s.evidence_pixels, s.moving_pixels, s.ratios, f)
+
+    little = np.zeros((H, W), bool)
+    little[2, 2:7] = True  # 5 evidence pixels: no ratio of its own
+    cur, prev, nxt = frame(0.0, 10, little), frame(0.0, 9, little), frame(1.0, 11)
+    far = [frame(1.0, 8), frame(1.0, 7)]
+    later = [frame(0.0, 12, little), None]
+    near_only = match_frame(cur, prev, nxt, **THRESHOLDS).records[0]
+    assert near_only.mean_ratio == pytest.approx(1.0) and near_only.track is None
+    pooled = match_frame(cur, prev, nxt, earlier=far, later=later, **THRESHOLDS).records[0]
+    assert pooled.mean_ratio == pytest.approx(1.0) and pooled.decision == "moving"
+    assert [(m.frame, m.id, m.moving_ratio) for m in pooled.track] == [(8, 108, 1.0), (7, 107, 1.0), (12, 112, None)]
+    # A majority over the track outvotes one frame.
+    static_track = [frame(0.0, 8), frame(0.0, 7)]
+    rec = match_frame(cur, prev, nxt, earlier=static_track, later=[frame(0.0, 12)], **THRESHOLDS).records[0]
+    assert rec.mean_ratio == pytest.approx(0.25) and rec.decision == "static"
+    # Tracking with no frame beyond t+-1 gives today's mean and an empty track.
+    same = match_frame(cur, prev, nxt, earlier=[], later=[], **THRESHOLDS).records[0]
+    assert same.mean_ratio == near_only.mean_ratio and same.track == ()
+
+
+def test_undecided_pixels_leave_out_the_mask():
+    a, b, c = box(0, 5, 0, 5), box(3, 8, 3, 8), box(10, 15, 10, 15)
+    inst = instances([a, b, c], ["car", "car", "car"])
+    evidence = np.zeros((H, W), bool)
+    evidence[a] = True
+    evidence[c] = True
+    r = match_instances(inst, a.copy(), evidence, min_evidence_pixels=5, **THRESHOLDS)
+    assert [x.decision for x in r.records] == ["moving", "undecided", "static"]
+    ignore = undecided_pixels(r, inst)
+    assert np.array_equal(ignore, b & ~a) and not (ignore & r.mask).any()
+    with pytest.raises(ValueError, match="records"):
+        undecided_pixels(r, instances([a], ["car"]))
