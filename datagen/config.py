@@ -261,9 +261,31 @@ class MovingConfig:
         20, "silhouette criterion: counted pixels a temporal frame needs to give a share", ge=1
     )
 
+    far_frames: int = setting(
+        0,
+        "far evidence: instances whose static motion to t-1 / t+1 is below far_min_flow are decided by "
+        "per-instance stereo and temporal depth sweeps over t-k .. t+k (k = this; 0 = off, paper)",
+        ge=0,
+        le=16,
+    )
+    far_min_flow: float = setting(
+        2.0, "far evidence: instances moving less than this (pixels, static scene, t-1 / t+1) are decided by it", ge=0
+    )
+    far_inverse_depth_threshold: float = setting(
+        0.008, "far evidence: moving when |1/Z_temporal - 1/Z_stereo| of the sweeps exceeds this (1/m)", gt=0
+    )
+    far_min_margin: float = setting(
+        0.1, "far evidence: a sweep's best cost must beat its median by this share of it (else undecided)", ge=0, le=1
+    )
+    far_steps: int = setting(64, "far evidence: inverse-depth hypotheses of the coarse and of the fine sweep", ge=8)
+    far_min_pixels: int = setting(10, "far evidence: instance pixels (eroded by 1) a sweep needs", ge=1)
+    far_max_pixels: int = setting(128, "far evidence: pixels a sweep uses at most (an even subset)", ge=1)
+
     def check(self) -> list[tuple[str, str]]:
         if self.silhouette and self.pooling != "instance":
             return [("silhouette", "needs pooling: instance (it is a criterion on whole instances)")]
+        if self.far_frames and self.pooling != "instance":
+            return [("far_frames", "needs pooling: instance (it decides whole instances)")]
         return []
 
 

@@ -8,9 +8,14 @@ pure stage function of :mod:`datagen.stages`:
 |---|---|---|---|
 | instances | frame | keyframe image (or instance PNG) | :class:`Instances` |
 | depth | frame | keyframe, temporal frames, stereo frame | :class:`DepthMaps` |
-| moving | frame | images, depth of t (and of t' for ``moving.occlusion``), instances (of t' too for ``moving.silhouette``) | :class:`MovingEvidence` |
-| match | frame | instances and moving of t-1, t, t+1 | :class:`FrameDecision` |
-| export | sequence | match (and, for previews, instances/depth/moving) of every frame | mvobj_mask, index_mask.json, aux |
+| moving | frame | images (*), depth of t (**), instances (***) | :class:`MovingEvidence` |
+| match | frame | instances and moving of t-1, t, t+1 (t-k .. t+k) | :class:`FrameDecision` |
+| export | sequence | match (****) of every frame | mvobj_mask, index_mask.json, aux (mvobj_ignore) |
+
+(*) also t-k .. t+k for ``moving.far_frames`` (:mod:`datagen.masks.far_frames`);
+(**) and of t' for ``moving.occlusion``; (***) of t, and of t' too for
+``moving.silhouette``; (****) with instances for ``export.ignore_mask``, and
+instances, depth, moving for previews. k of the match is ``match.track_frames``.
 
 **Neighbours**: the temporal frames of t are ``reader.temporal_ids`` (t-1 and
 t+1 for ``data.frame_count: 2``, offsets times ``data.dilation``) that exist.
@@ -46,6 +51,7 @@ import numpy as np
 
 from datagen.config import PipelineConfig
 from datagen.masks import outputs
+from datagen.masks.far_frames import far_files, far_ids, read_far_views
 from datagen.masks.previews import preview_grid
 from datagen.masks.stage_results import (
     load_decision,
@@ -129,6 +135,7 @@ def frames_used(reader: Any, frames: Sequence[int], config: PipelineConfig) -> l
     available = set(reader.frame_ids)
     for f in frames:
         used.update(neighbour_ids(reader, f, config))
+        used.update(far_ids(reader, f, config))
         used.update(f + o * config.data.dilation for o in match_neighbours(config))
     used &= available
     return sorted(used)
@@ -169,6 +176,11 @@ def view_files(ctx: Any, sequence: str, frame_id: int) -> list[Path]:
     if reader.is_stereo:
         files.append(reader.image_path(frame_id, right=True))
     return [*files, *reader.source.metadata_files]
+
+
+def moving_files(ctx: Any, sequence: str, frame_id: int) -> list[Path]:
+    """The files the moving stage reads: :func:`view_files` and, for ``moving.far_frames``, the far images."""
+    return [*view_files(ctx, sequence, frame_id), *far_files(ctx, sequence, frame_id)]
 
 
 def instance_files(ctx: Any, sequence: str, frame_id: int) -> list[Path]:
@@ -264,12 +276,22 @@ def compute_moving(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> M
     from datagen.stages.moving import moving_evidence
 
     cfg = ctx.config
-    views = read_views(sequence_reader(ctx, sequence), frame_id, cfg)
+    reader = sequence_reader(ctx, sequence)
+    views = read_views(reader, frame_id, cfg)
     neighbours = {f: inputs[("depth", f)] for s, f in inputs if s == "depth" and f != frame_id}
     instances = inputs[("instances", frame_id)] if ("instances", frame_id) in inputs else None
     others = {f: inputs[("instances", f)] for s, f in inputs if s == "instances" and f != frame_id}
+    far = read_far_views(reader, frame_id, cfg) if cfg.moving.far_frames else None
     return moving_evidence(
-        views, inputs[("depth", frame_id)], perceptual_model(ctx), cfg.moving, neighbours, instances, others
+        views,
+        inputs[("depth", frame_id)],
+        perceptual_model(ctx),
+        cfg.moving,
+        neighbours,
+        instances,
+        others,
+        far,
+        tuple(cfg.cost_volume.inv_depth_min_max),
     )
 
 
@@ -356,7 +378,7 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
     moving_inputs = [StageInput("depth")]
     if config.moving.occlusion != "none":
         moving_inputs.append(StageInput("depth", offsets, optional=True))
-    if config.moving.pooling == "instance":
+    if config.moving.pooling == "instance" or config.moving.far_frames:
         moving_inputs.append(StageInput("instances"))
     if config.moving.silhouette:
         moving_inputs.append(StageInput("instances", offsets, optional=True))
@@ -390,12 +412,12 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
         StageSpec(
             "moving",
             tuple(moving_inputs),
-            ("data", "perceptual", "moving", "runtime.seed", "workflow.threads"),
+            ("data", "perceptual", "moving", "cost_volume.inv_depth_min_max", "runtime.seed", "workflow.threads"),
             compute_moving,
             save_moving,
             load_moving,
             version=STAGE_VERSION,
-            source_files=view_files,
+            source_files=moving_files,
         ),
         StageSpec(
             "match",

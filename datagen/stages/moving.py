@@ -27,7 +27,10 @@ one step (off by default), in this order:
    replaces it on the instance's pixels
    (:func:`~datagen.stages.moving_votes.pool_instances`), with the
    ``moving.silhouette`` criterion as a fourth vote
-   (:mod:`datagen.stages.silhouette`).
+   (:mod:`datagen.stages.silhouette`);
+7. ``moving.far_frames``: instances whose motion to t-1 / t+1 is too small
+   for all this are decided by per-instance depth sweeps over t-k .. t+k
+   instead (:mod:`datagen.stages.moving_far`).
 
 The stage is a pure function of images, poses, depths and a perceptual error
 (:class:`~datagen.stages.perceptual.PerceptualError`).
@@ -43,6 +46,7 @@ import torch
 from datagen.config import MovingConfig
 from datagen.stages.moving_depth_test import depth_criterion, depth_ratio
 from datagen.stages.moving_errors import stereo_error, temporal_error, texture_gate
+from datagen.stages.moving_far import FarViews, far_decisions, far_evidence
 from datagen.stages.moving_occlusion import occlusion_masks, occlusion_validity
 from datagen.stages.moving_votes import combine_votes, pool_instances
 from datagen.stages.perceptual import PerceptualError
@@ -59,6 +63,8 @@ def moving_evidence(
     neighbour_depths: Optional[Mapping[int, DepthMaps]] = None,
     instances: Optional[Instances] = None,
     neighbour_instances: Optional[Mapping[int, Instances]] = None,
+    far: Optional[FarViews] = None,
+    inverse_depth_range: Optional[tuple[float, float]] = None,
 ) -> MovingEvidence:
     """The moving stage of one keyframe.
 
@@ -73,6 +79,9 @@ def moving_evidence(
         instances: the keyframe's instances, for ``moving.pooling: instance``.
         neighbour_instances: frame id -> :class:`Instances` of temporal
             frames, for ``moving.silhouette`` (frames missing from it are not used).
+        far: the frames beyond t-1 / t+1 for ``moving.far_frames`` (None: none).
+        inverse_depth_range: (far, near) inverse depths (1/m) of the far
+            evidence's sweeps (the cost volume's), needed with ``moving.far_frames``.
 
     Returns:
         :class:`MovingEvidence` with the three error maps, their validity,
@@ -80,8 +89,8 @@ def moving_evidence(
     """
     if not views.frames:
         raise ValueError(f"frame {views.frame_id}: the moving stage needs at least one temporal frame")
-    if moving.pooling == "instance" and instances is None:
-        raise ValueError("moving.pooling is 'instance' but no instances were given")
+    if (moving.pooling == "instance" or moving.far_frames) and instances is None:
+        raise ValueError("moving.pooling is 'instance' (or moving.far_frames is on) but no instances were given")
     occlude = moving.occlusion == "static_depth"
     with torch.no_grad():
         occluded = (
@@ -110,6 +119,22 @@ def moving_evidence(
         is_moving, evidence = pool_instances(
             is_moving, evidence, (e1, e2, test.value), (ok1, ok2, ok3), instances, thresholds, moving, extra
         )
+    if moving.far_frames:
+        if inverse_depth_range is None:
+            raise ValueError("moving.far_frames needs the inverse-depth range of the sweeps")
+        decided = far_evidence(
+            views,
+            far if far is not None else FarViews(),
+            instances,
+            inverse_depth_range=inverse_depth_range,
+            steps=moving.far_steps,
+            min_flow=moving.far_min_flow,
+            min_margin=moving.far_min_margin,
+            min_pixels=moving.far_min_pixels,
+            max_pixels=moving.far_max_pixels,
+            threshold=moving.far_inverse_depth_threshold,
+        )
+        is_moving, evidence = far_decisions(is_moving, evidence, instances, decided)
     return MovingEvidence(
         stereo_error=e1.astype(np.float32),
         stereo_valid=ok1,
