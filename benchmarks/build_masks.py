@@ -44,6 +44,8 @@ CASES = {
     ],
 }
 STAGES = ("instances", "depth", "moving", "match", "export")
+# Issue 13's options (far evidence, track pooling) off: the baseline of the 1.5x bar (--cases classical classical-off).
+CASES["classical-off"] = ["moving.far_frames=0", "match.track_frames=1"]
 
 
 def run_case(dataset: Path, overrides: list[str], out: Path, threads: int):
@@ -133,7 +135,15 @@ def main() -> int:
         cells = "".join(f"{med.get(s, float('nan')):>10.3f}" for s in STAGES)
         setup_text = ", ".join(f"{s} {first[s]:.2f}" for s in ("instances", "moving") if s in first)
         print(f"{case:<16}{cells}{fps:>10.2f}   {setup_text}")
+    options_ratio(rows)
     return 0
+
+
+def options_ratio(rows) -> None:
+    """Seconds per frame of classical.yaml as shipped over the same with issue 13's options off (bar: 1.5)."""
+    fps = {case: f for case, _, _, f in rows}
+    if "classical" in fps and "classical-off" in fps:
+        print(f"options on / off, seconds per frame (wall): {fps['classical-off'] / fps['classical']:.2f}")
 
 
 if __name__ == "__main__":

@@ -58,12 +58,7 @@ SUITES = {
     "test": (30, 31, 32),  # never used for a decision
 }
 # The keys issue 13 added; their defaults are the behaviour before it (``--today``).
-NEW_KEYS = (
-    "moving.ratio_over",
-    "moving.far_frames",
-    "moving.far_min_flow",
-    "match.track_frames",
-)
+NEW_KEYS = ("moving.ratio_over", "moving.far_frames", "match.track_frames")
 PIXEL_COLUMNS = ("iou", "precision", "recall")
 INSTANCE_COLUMNS = ("instance_recall", "parked_rejection")
 
@@ -256,7 +251,10 @@ def main() -> int:
     p.add_argument("--explain", action="store_true", help="list the wrong instance-frames (first size limit)")
     args = p.parse_args()
 
-    suites = {"seeds": args.seeds} if args.seeds else SUITES if args.suite == "both" else {args.suite: SUITES[args.suite]}
+    if args.seeds:
+        suites = {"seeds": args.seeds}
+    else:
+        suites = SUITES if args.suite == "both" else {args.suite: SUITES[args.suite]}
     before = args.before or (today_overrides() if args.today else [])
     report: dict = {"config": str(args.config), "frames": args.frames, "size": list(args.size), "suites": {}}
     for name, seeds in suites.items():
@@ -264,9 +262,8 @@ def main() -> int:
         if before:
             entry["before"] = run_suite(args, seeds, [*args.overrides, *before], f"{name} seeds, before")
             limit = args.min_pixels[-1]
-            worse = [
-                s for s, row in entry["after"]["seeds"].items() if not not_below(row, entry["before"]["seeds"][s], limit)
-            ]
+            before_rows = entry["before"]["seeds"]
+            worse = [s for s, row in entry["after"]["seeds"].items() if not not_below(row, before_rows[s], limit)]
             print(f"{name} seeds: figures at >= {limit} px below the baseline's on seeds {worse or 'none'}")
         report["suites"][name] = entry
     if args.json:

@@ -39,6 +39,7 @@ moving:
   far_steps: 64                  # unused
   far_min_pixels: 10             # unused
   far_max_pixels: 128            # unused
+  far_min_width: 4.0             # unused
 match:
   iou_threshold: 0.25            # matches in t-1 / t+1: same class, IoU >= 0.25
   moving_ratio_threshold: 0.4    # accepted when > 40 percent moving pixels on average

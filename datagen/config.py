@@ -280,6 +280,9 @@ class MovingConfig:
     far_steps: int = setting(64, "far evidence: inverse-depth hypotheses of the coarse and of the fine sweep", ge=8)
     far_min_pixels: int = setting(10, "far evidence: instance pixels (eroded by 1) a sweep needs", ge=1)
     far_max_pixels: int = setting(128, "far evidence: pixels a sweep uses at most (an even subset)", ge=1)
+    far_min_width: float = setting(
+        4.0, "far evidence: median row width (pixels, mask eroded by 1) an instance needs to be swept", ge=0
+    )
 
     def check(self) -> list[tuple[str, str]]:
         if self.silhouette and self.pooling != "instance":

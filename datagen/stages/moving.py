@@ -132,6 +132,7 @@ def moving_evidence(
             min_margin=moving.far_min_margin,
             min_pixels=moving.far_min_pixels,
             max_pixels=moving.far_max_pixels,
+            min_width=moving.far_min_width,
             threshold=moving.far_inverse_depth_threshold,
         )
         is_moving, evidence = far_decisions(is_moving, evidence, instances, decided)

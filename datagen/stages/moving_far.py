@@ -25,7 +25,10 @@ paper's depth test on instance-level depths.
 
 Which instances: those whose static-scene motion between t and t-1 / t+1
 (at the stereo depth, the median over the instance's pixels) is below
-``moving.far_min_flow`` pixels, i.e. too small for the per-pixel rule.
+``moving.far_min_flow`` pixels, i.e. too small for the per-pixel rule, and
+whose stereo sweep has a clear minimum inside the range (an instance
+narrower than ``moving.far_min_width`` pixels is not swept: it is left to
+the per-pixel rule).
 Their decision replaces the pooled vote (:func:`far_decisions`), or leaves
 them undecided when a sweep has no clear minimum (the best cost must beat
 the sweep's median by ``moving.far_min_margin``, relative) or their motion
@@ -220,6 +223,13 @@ def sweep(
     return refined if np.isfinite(refined) else best
 
 
+def row_width(mask: np.ndarray) -> float:
+    """Median width in pixels of the non-empty rows of an (H, W) bool mask (0 when empty)."""
+    widths = np.count_nonzero(mask, axis=1)
+    widths = widths[widths > 0]
+    return float(np.median(widths)) if len(widths) else 0.0
+
+
 def static_flow(xs, ys, inverse_depth: float, intrinsics: np.ndarray, transform: np.ndarray) -> float:
     """Median image motion (pixels) of keyframe pixels at one inverse depth under a camera transform."""
     k = np.asarray(intrinsics, np.float64)[:3, :3]
@@ -249,6 +259,7 @@ def far_evidence(
     min_margin: float,
     min_pixels: int,
     max_pixels: int,
+    min_width: float,
     threshold: float,
 ) -> FarEvidence:
     """The far-evidence step of one keyframe (module docstring).
@@ -263,6 +274,9 @@ def far_evidence(
         min_margin: ``moving.far_min_margin``.
         min_pixels: eroded instance pixels a sweep needs.
         max_pixels: pixels a sweep uses at most (an even subset of larger instances).
+        min_width: ``moving.far_min_width``: the eroded mask's median row width
+            (pixels) the stereo sweep needs (a sliver seen end-on has no
+            extent along the stereo baseline and matches at many disparities).
         threshold: ``moving.far_inverse_depth_threshold`` (1/m).
     """
     n = len(instances)
@@ -279,7 +293,7 @@ def far_evidence(
         inner = eroded_masks(instances.masks, EROSION)
         for i in range(n):
             ys, xs = np.nonzero(inner[i])
-            if len(xs) < min_pixels:
+            if len(xs) < min_pixels or row_width(inner[i]) < min_width:
                 continue
             if len(xs) > max_pixels:  # an even subset: the sweep's cost is per pixel
                 keep = np.linspace(0, len(xs) - 1, max_pixels).round().astype(np.int64)

@@ -46,6 +46,7 @@ PAPER = {
         "far_steps": UNUSED,
         "far_min_pixels": UNUSED,
         "far_max_pixels": UNUSED,
+        "far_min_width": UNUSED,
     },
     "match": {
         "iou_threshold": 0.25,

@@ -1,11 +1,19 @@
-"""The build-masks stage declarations: neighbours rule, planning, spec wiring."""
+"""The build-masks stage declarations: neighbours rule, planning, spec wiring; the ignore mask end to end."""
 
+import json
+
+import numpy as np
 import pytest
 from helpers.fakes import write_kitti
+from helpers.mask_cli import FRAMES, SEED, build
+from helpers.mask_cli import SIZE as SMALL_SIZE
 
 from datagen.config import load_pipeline_config
+from datagen.masks import outputs
 from datagen.masks import pipeline as mp
 from datagen.readers import open_sequence
+from datagen.readers.instances import read_instance_png
+from datagen.synth import synthesize
 
 SIZE = ["data.target_size=[32,64]"]
 
@@ -85,15 +93,6 @@ def test_frames_used_include_the_track(tmp_path):
 
 
 def test_ignore_mask_holds_the_undecided_instances(tmp_path):
-    import json
-
-    import numpy as np
-    from helpers.mask_cli import FRAMES, SEED, SIZE as SMALL_SIZE, build
-
-    from datagen.masks import outputs
-    from datagen.readers.instances import read_instance_png
-    from datagen.synth import synthesize
-
     dataset = tmp_path / "synth"
     synthesize(dataset, frames=FRAMES, seed=SEED, size=SMALL_SIZE)
     out = tmp_path / "out"

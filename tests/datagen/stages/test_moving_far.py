@@ -16,7 +16,7 @@ BASELINE = 0.5
 BOX_Z = 30.0  # metres: 0.5 px of static motion per frame where the box is, 2.5 px of stereo disparity
 K = 6  # frames t-6 .. t+6
 RANGE = (0.0025, 0.33)
-SWEEP = dict(inverse_depth_range=RANGE, steps=64, min_margin=0.1, min_pixels=10, max_pixels=128)
+SWEEP = dict(inverse_depth_range=RANGE, steps=64, min_margin=0.1, min_pixels=10, max_pixels=128, min_width=4.0)
 
 
 def far_scene(box_speed: float):
@@ -143,3 +143,16 @@ def test_moving_stage_with_far_frames(oncoming_scene):
     assert np.array_equal(on.moving[~box], off.moving[~box]) and np.array_equal(on.stereo_error, off.stereo_error)
     with pytest.raises(ValueError, match="inverse-depth range"):
         moving_evidence(views, depth, ssim, on_cfg, instances=instances, far=far)
+
+
+def test_slivers_are_not_swept(static_scene):
+    from datagen.stages.moving_far import row_width
+
+    views, far, instances = static_scene
+    sliver = np.zeros_like(instances.masks)
+    ys, xs = np.nonzero(instances.masks[0])
+    sliver[0, ys.min() : ys.max() + 1, xs.min() : xs.min() + 4] = True  # 4 px wide, 2 after erosion
+    thin = Instances(sliver, ("car",), np.ones(1, np.float32), np.array([1001]))
+    assert row_width(sliver[0]) == 4.0 and row_width(np.zeros((3, 3), bool)) == 0.0
+    ev = far_evidence(views, far, thin, min_flow=2.0, threshold=0.008, **SWEEP)
+    assert np.isnan(ev.stereo[0]) and not ev.selected.any()
