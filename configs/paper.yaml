@@ -45,6 +45,7 @@ moving:
   min_texture: 0.0               # errors count everywhere
   pooling: pixel                 # the rule per pixel
   pool_min_pixels: 5             # unused (pooling pixel)
+  pool_min_instance_pixels: 0    # unused (pooling pixel)
   silhouette: false
   silhouette_threshold: 0.2      # unused (silhouette off)
   silhouette_erosion: 1          # unused

@@ -242,6 +242,11 @@ class MovingConfig:
         "pixel", "apply the rule per pixel (paper) or to each instance's mean errors and median depth ratio"
     )
     pool_min_pixels: int = setting(5, "instance pooling: valid pixels a criterion needs within an instance", ge=1)
+    pool_min_instance_pixels: int = setting(
+        0,
+        "instance pooling: smaller instances get no pooled decision (left to far evidence, their matches, or undecided)",
+        ge=0,
+    )
     silhouette: bool = setting(
         False,
         "instance pooling: a further criterion, the share of an instance's pixels that the camera motion alone (at D_t^S) moves off its outline in t' (texture-free; paper: off)",

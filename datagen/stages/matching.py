@@ -37,8 +37,6 @@ from datagen.stages.types import FrameDecision, InstanceRecord, Instances, Match
 MOVING = "moving"
 STATIC = "static"
 UNDECIDED = "undecided"
-# float32 sums of 0/1 products are exact up to 2**24; larger masks use float64.
-FLOAT32_EXACT_COUNT = 2**24
 
 
 @dataclass(frozen=True)
@@ -104,14 +102,19 @@ def score_instances(
             raise ValueError(f"{name} must be a {hw} bool map like the instance masks, got {m.shape} {m.dtype}")
     if min_evidence_pixels < 0:
         raise ValueError(f"min_evidence_pixels must be >= 0, got {min_evidence_pixels}")
-    flat = _flat(instances.masks)
-    dtype = flat.dtype
-    evidence_px = np.rint(flat @ evidence.reshape(-1).astype(dtype)).astype(np.int64)
-    moving_px = np.rint(flat @ (moving & evidence).reshape(-1).astype(dtype)).astype(np.int64)
+    _checked(instances.masks)
+    n = len(instances)
+    evidence_px, moving_px, pixels = (np.zeros(n, np.int64) for _ in range(3))
+    moving_evidence = moving & evidence
+    for i in range(n):  # on each mask's bounding box
+        window, mask = instances.crop(i)
+        evidence_px[i] = np.count_nonzero(mask & evidence[window])
+        moving_px[i] = np.count_nonzero(mask & moving_evidence[window])
+        pixels[i] = np.count_nonzero(mask)
     if ratio_over == "evidence":
         denominator = evidence_px
     elif ratio_over == "mask":
-        denominator = np.rint(flat.sum(axis=1, dtype=np.float64)).astype(np.int64)
+        denominator = pixels
     else:
         raise ValueError(f"unknown moving.ratio_over {ratio_over!r}")
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -132,11 +135,34 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     if a.shape[1:] != b.shape[1:]:
         raise ValueError(f"masks of different sizes: {a.shape[1:]} and {b.shape[1:]}")
-    fa, fb = _flat(a), _flat(b)
-    if fa.dtype != fb.dtype:
-        fa, fb = fa.astype(np.float64), fb.astype(np.float64)
-    inter = fa @ fb.T
-    area_a, area_b = fa.sum(1), fb.sum(1)
+
+    def wrap(masks):
+        n = len(_checked(masks))
+        return Instances(masks, ("",) * n, np.zeros(n, np.float32), np.zeros(n, np.int64))
+
+    return instance_iou(wrap(a), wrap(b))
+
+
+def instance_iou(a: Instances, b: Instances) -> np.ndarray:
+    """:func:`iou_matrix` of two frames' instances, on the masks' bounding boxes.
+
+    Returns:
+        (N, M) float64 IoU; 0 where both masks are empty.
+    """
+    if a.masks.shape[1:] != b.masks.shape[1:]:
+        raise ValueError(f"masks of different sizes: {a.masks.shape[1:]} and {b.masks.shape[1:]}")
+    box_a, box_b = a.boxes, b.boxes
+    inter = np.zeros((len(a), len(b)), np.int64)
+    # Only pairs whose boxes overlap can intersect; count them on the boxes' overlap.
+    y0 = np.maximum(box_a[:, None, 0], box_b[None, :, 0])
+    y1 = np.minimum(box_a[:, None, 1], box_b[None, :, 1])
+    x0 = np.maximum(box_a[:, None, 2], box_b[None, :, 2])
+    x1 = np.minimum(box_a[:, None, 3], box_b[None, :, 3])
+    for i, j in zip(*np.nonzero((y1 > y0) & (x1 > x0))):
+        ys, xs = slice(y0[i, j], y1[i, j]), slice(x0[i, j], x1[i, j])
+        inter[i, j] = np.count_nonzero(a.masks[i, ys, xs] & b.masks[j, ys, xs])
+    area_a = np.array([np.count_nonzero(a.crop(i)[1]) for i in range(len(a))], np.int64)
+    area_b = np.array([np.count_nonzero(b.crop(j)[1]) for j in range(len(b))], np.int64)
     union = area_a[:, None] + area_b[None, :] - inter
     out = np.zeros(inter.shape, np.float64)
     np.divide(inter, union, out=out, where=union > 0, dtype=np.float64)
@@ -156,7 +182,7 @@ def best_matches(current: Instances, other: Instances, *, iou_threshold: float) 
     n = len(current)
     if n == 0 or len(other) == 0:
         return np.full(n, -1, np.int64), np.zeros(n, np.float64)
-    iou = iou_matrix(current.masks, other.masks)
+    iou = instance_iou(current, other)
     same = np.asarray(current.classes)[:, None] == np.asarray(other.classes)[None, :]
     iou = np.where(same, iou, -1.0)
     index = iou.argmax(axis=1)
@@ -397,10 +423,8 @@ def match_instances(
     )
 
 
-def _flat(masks: np.ndarray) -> np.ndarray:
-    """(N, H, W) bool -> (N, H*W) float, exact for pixel counts."""
+def _checked(masks: np.ndarray) -> np.ndarray:
+    """``masks`` if (N, H, W) bool, else a ValueError."""
     if masks.ndim != 3 or masks.dtype != bool:
         raise ValueError(f"masks must be (N, H, W) bool, got {masks.shape} {masks.dtype}")
-    pixels = masks.shape[1] * masks.shape[2]
-    dtype = np.float32 if pixels < FLOAT32_EXACT_COUNT else np.float64
-    return masks.reshape(masks.shape[0], pixels).astype(dtype)
+    return masks

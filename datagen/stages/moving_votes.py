@@ -141,7 +141,8 @@ def pool_instances(
         valid: (H, W) bool validity of the three criteria.
         instances: the keyframe's instances.
         thresholds: t1, t2 and the depth value's threshold.
-        config: the ``moving`` section (``pool_min_pixels``, ``min_votes``, ``min_valid_criteria``).
+        config: the ``moving`` section (``pool_min_pixels``, ``pool_min_instance_pixels``,
+            ``min_votes``, ``min_valid_criteria``).
         instance_criteria: further per-instance criteria (e.g. the silhouette).
 
     Returns:
@@ -158,4 +159,11 @@ def pool_instances(
         min_valid=config.min_valid_criteria,
         instance_criteria=instance_criteria,
     )
+    if config.pool_min_instance_pixels > 1:
+        small = instances.masks.sum(axis=(1, 2)) < config.pool_min_instance_pixels
+        if small.any():
+            # Too small for the vote: no decision (far evidence, the matches or nothing decides them).
+            for mask in instances.masks[small]:
+                pooled[mask] = False
+                pooled_evidence[mask] = False
     return np.where(covered, pooled, moving), np.where(covered, pooled_evidence, evidence)

@@ -8,6 +8,7 @@ maps, never by silent zeros.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Optional
 
 import numpy as np
@@ -40,6 +41,23 @@ class Instances:
 
     def __len__(self) -> int:
         return len(self.classes)
+
+    @cached_property
+    def boxes(self) -> np.ndarray:
+        """(N, 4) int64 bounding boxes ``(y0, y1, x0, x1)`` of the masks (end exclusive; empty mask: zeros)."""
+        rows, cols = self.masks.any(axis=2), self.masks.any(axis=1)
+        out = np.zeros((len(self), 4), np.int64)
+        for i, (r, c) in enumerate(zip(rows, cols)):
+            if r.any():
+                ys, xs = np.flatnonzero(r), np.flatnonzero(c)
+                out[i] = (ys[0], ys[-1] + 1, xs[0], xs[-1] + 1)
+        return out
+
+    def crop(self, index: int) -> tuple[tuple[slice, slice], np.ndarray]:
+        """The bounding box of mask ``index`` as slices, and the mask cropped to it."""
+        y0, y1, x0, x1 = self.boxes[index]
+        window = (slice(y0, y1), slice(x0, x1))
+        return window, self.masks[index][window]
 
     @staticmethod
     def empty(height: int, width: int) -> "Instances":

@@ -34,6 +34,7 @@ PAPER = {
         "min_texture": 0.0,
         "pooling": "pixel",
         "pool_min_pixels": UNUSED,
+        "pool_min_instance_pixels": UNUSED,
         "silhouette": False,
         "silhouette_threshold": UNUSED,
         "silhouette_erosion": UNUSED,
