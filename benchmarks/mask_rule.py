@@ -11,8 +11,8 @@ limit, and whether the seed passes the bar of issue 13 (on the first size
 limit: IoU >= 0.9, moving recall >= 0.85, parked rejection >= 0.95); then
 the seeds passing, the worst margin and the pooled figures.
 
-``--today`` runs the same config a second time with the keys added by issue
-13 at their defaults (today's behaviour) and prints that table too, with
+``--today`` runs the same config a second time with the options of issue 13
+off (:data:`TODAY`, today's behaviour) and prints that table too, with
 whether each seed's figures at the largest size limit are not below it (the
 issue's second condition). ``--before KEY=VALUE`` gives that baseline by
 hand instead.
@@ -57,8 +57,10 @@ SUITES = {
     "tuning": (0, 1, 2, 3, 4, 5, 6, 7, 10, 13, 14),  # every decision of docs/mask-rule.md was taken on these
     "test": (30, 31, 32),  # never used for a decision
 }
-# The keys issue 13 added; their defaults are the behaviour before it (``--today``).
-NEW_KEYS = ("moving.ratio_over", "moving.far_frames", "match.track_frames")
+# configs/classical.yaml with issue 13's options off: its behaviour before them (``--today``). The shipped
+# moving.pool_min_instance_pixels 100 with min_evidence_pixels 1 is today's min_evidence_pixels 100 under
+# instance pooling (the same tables on every tuning seed, docs/mask-rule.md).
+TODAY = ("moving.far_frames=0", "match.track_frames=1")
 PIXEL_COLUMNS = ("iou", "precision", "recall")
 INSTANCE_COLUMNS = ("instance_recall", "parked_rejection")
 
@@ -222,18 +224,6 @@ def run_suite(args, seeds, overrides: list[str], label: str) -> dict:
     return {"overrides": overrides, "seeds": rows, "pooled": total}
 
 
-def today_overrides() -> list[str]:
-    """``KEY=default`` for every key of :data:`NEW_KEYS`: the config as it behaved before issue 13."""
-    from datagen.config import load_pipeline_config
-
-    defaults = load_pipeline_config(None, [])
-    out = []
-    for key in NEW_KEYS:
-        section, name = key.split(".")
-        out.append(f"{key}={getattr(getattr(defaults, section), name)}")
-    return out
-
-
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=CONFIG)
@@ -255,7 +245,7 @@ def main() -> int:
         suites = {"seeds": args.seeds}
     else:
         suites = SUITES if args.suite == "both" else {args.suite: SUITES[args.suite]}
-    before = args.before or (today_overrides() if args.today else [])
+    before = args.before or (list(TODAY) if args.today else [])
     report: dict = {"config": str(args.config), "frames": args.frames, "size": list(args.size), "suites": {}}
     for name, seeds in suites.items():
         entry = {"after": run_suite(args, seeds, args.overrides, f"{name} seeds")}

@@ -35,7 +35,7 @@ moving:
   silhouette_min_pixels: 20      # unused
   far_frames: 0                  # t-1, t+1 only
   far_min_flow: 2.0              # unused (far_frames 0)
-  far_inverse_depth_threshold: 0.008  # unused
+  far_ratio_threshold: 1.25      # unused
   far_min_margin: 0.1            # unused
   far_steps: 64                  # unused
   far_min_pixels: 10             # unused

@@ -3,10 +3,11 @@
 # weight-free SSIM error. Thresholds are in that error's units.
 #
 # The moving rule here is the paper's 2-of-3 with the improvements measured
-# in docs/mask-rule.md (tuned on synthetic seeds 0-2, tested on others):
+# in docs/mask-rule.md (tuned on synthetic tuning seeds, tested on others):
 # occlusion-aware errors, minimum over the temporal frames, an inverse-depth
-# test instead of the ratio, and the rule applied to each instance's
-# statistics. The paper's rule is configs/classical-paper-rule.yaml.
+# test instead of the ratio, the rule applied to each instance's statistics,
+# far evidence for small and far instances and the decision pooled over each
+# instance's track. The paper's rule is configs/classical-paper-rule.yaml.
 data:
   layout: kitti
   target_size: [256, 512]
@@ -38,9 +39,14 @@ moving:
   occlusion: static_depth          # paper: none
   occlusion_tolerance: 0.1
   pooling: instance                # paper: pixel
-  min_evidence_pixels: 100         # smaller instances are left undecided (not in the mask)
+  pool_min_instance_pixels: 100    # smaller instances get no pooled vote: two temporal frames do not resolve them
+  min_evidence_pixels: 1           # (with the line above: the former min_evidence_pixels 100) far evidence decides small ones
+  far_frames: 4                    # far evidence: per-instance depth sweeps over t-4 .. t+4 (docs/mask-rule.md)
+  far_min_flow: 2.0                # for instances moving less than 2 px (static scene) to t-1 / t+1
+  far_ratio_threshold: 1.25        # moving when the temporal and stereo depths differ by more than 25%
 match:
   iou_threshold: 0.25
   moving_ratio_threshold: 0.5      # paper 0.4; with instance pooling ratios are 0 or 1 (0.5: a majority)
+  track_frames: 10                 # the majority over the instance's track of linked matches, t-10 .. t+10
 runtime:
   device: auto

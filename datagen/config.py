@@ -276,8 +276,10 @@ class MovingConfig:
     far_min_flow: float = setting(
         2.0, "far evidence: instances moving less than this (pixels, static scene, t-1 / t+1) are decided by it", ge=0
     )
-    far_inverse_depth_threshold: float = setting(
-        0.008, "far evidence: moving when |1/Z_temporal - 1/Z_stereo| of the sweeps exceeds this (1/m)", gt=0
+    far_ratio_threshold: float = setting(
+        1.25,
+        "far evidence: moving when max(Z_t/Z_s, Z_s/Z_t) of the temporal and stereo sweeps' depths exceeds this",
+        gt=1,
     )
     far_min_margin: float = setting(
         0.1, "far evidence: a sweep's best cost must beat its median by this share of it (else undecided)", ge=0, le=1

@@ -133,7 +133,7 @@ def moving_evidence(
             min_pixels=moving.far_min_pixels,
             max_pixels=moving.far_max_pixels,
             min_width=moving.far_min_width,
-            threshold=moving.far_inverse_depth_threshold,
+            threshold=moving.far_ratio_threshold,
         )
         is_moving, evidence = far_decisions(is_moving, evidence, instances, decided)
     return MovingEvidence(

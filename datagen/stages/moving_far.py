@@ -20,8 +20,11 @@ along the line of sight (oncoming, followed, overtaken cars: the hard far
 cases) moves in the image exactly like a static object at another depth,
 so its temporal inverse depth is off by ``v_object / (v_camera * Z)``; a
 crossing object fits no static depth at all. The instance is *moving* when
-``|1/Z_temporal - 1/Z_stereo| > moving.far_inverse_depth_threshold``, the
-paper's depth test on instance-level depths.
+``max(Z_temporal / Z_stereo, Z_stereo / Z_temporal) > moving.far_ratio_threshold``,
+the paper's depth-ratio test on instance-level depths. A ratio, not an
+inverse-depth difference: the signal of a mover is relative (a far
+oncoming car at 80 m is off by as much as a near one at 20 m, in ratio),
+and so is the sweeps' noise in the far range where they are used.
 
 Which instances: those whose static-scene motion between t and t-1 / t+1
 (at the stereo depth, the median over the instance's pixels) is below
@@ -277,7 +280,7 @@ def far_evidence(
         min_width: ``moving.far_min_width``: the eroded mask's median row width
             (pixels) the stereo sweep needs (a sliver seen end-on has no
             extent along the stereo baseline and matches at many disparities).
-        threshold: ``moving.far_inverse_depth_threshold`` (1/m).
+        threshold: ``moving.far_ratio_threshold`` (> 1).
     """
     n = len(instances)
     nan = np.full(n, np.nan)
@@ -316,7 +319,7 @@ def far_evidence(
             if farthest < min_flow or not np.isfinite(temporal):
                 continue
             decided[i] = True
-            moving[i] = abs(temporal - stereo) > threshold
+            moving[i] = max(temporal / stereo, stereo / temporal) > threshold
     return FarEvidence(**out, selected=selected, decided=decided, moving=moving)
 
 

@@ -42,7 +42,7 @@ PAPER = {
         "silhouette_min_pixels": UNUSED,
         "far_frames": 0,  # t-1, t+1 only
         "far_min_flow": UNUSED,
-        "far_inverse_depth_threshold": UNUSED,
+        "far_ratio_threshold": UNUSED,
         "far_min_margin": UNUSED,
         "far_steps": UNUSED,
         "far_min_pixels": UNUSED,

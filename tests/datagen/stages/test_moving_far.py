@@ -75,7 +75,7 @@ def test_best_inverse_depth_parabola_and_margin():
 
 def test_static_far_box_agrees_both_ways(static_scene):
     views, far, instances = static_scene
-    ev = far_evidence(views, far, instances, min_flow=2.0, threshold=0.008, **SWEEP)
+    ev = far_evidence(views, far, instances, min_flow=2.0, threshold=1.25, **SWEEP)
     assert ev.selected.tolist() == [True] and ev.decided.tolist() == [True] and ev.moving.tolist() == [False]
     assert ev.near_flow[0] < 2.0 <= ev.far_flow[0]
     # Both sweeps find the box: 1/30 m.
@@ -85,7 +85,7 @@ def test_static_far_box_agrees_both_ways(static_scene):
 
 def test_oncoming_far_box_is_moving(oncoming_scene):
     views, far, instances = oncoming_scene
-    ev = far_evidence(views, far, instances, min_flow=2.0, threshold=0.008, **SWEEP)
+    ev = far_evidence(views, far, instances, min_flow=2.0, threshold=1.25, **SWEEP)
     assert ev.decided.tolist() == [True] and ev.moving.tolist() == [True]
     # Closing at 2 m/frame looks like a static box at half the distance.
     assert ev.stereo[0] == pytest.approx(1 / BOX_Z, abs=0.003)
@@ -95,16 +95,16 @@ def test_oncoming_far_box_is_moving(oncoming_scene):
 def test_only_small_motion_is_selected_and_enough_frames_are_needed(static_scene):
     views, far, instances = static_scene
     # A low flow limit: the per-pixel rule resolves it, nothing selected.
-    ev = far_evidence(views, far, instances, min_flow=0.2, threshold=0.008, **SWEEP)
+    ev = far_evidence(views, far, instances, min_flow=0.2, threshold=1.25, **SWEEP)
     assert not ev.selected.any() and np.isnan(ev.temporal[0])
     # Without the far frames the motion stays too small: selected but undecided.
-    ev = far_evidence(views, FarViews(), instances, min_flow=2.0, threshold=0.008, **SWEEP)
+    ev = far_evidence(views, FarViews(), instances, min_flow=2.0, threshold=1.25, **SWEEP)
     assert ev.selected.tolist() == [True] and not ev.decided.any()
 
 
 def test_far_decisions_replace_the_pooled_vote_of_selected_instances(oncoming_scene):
     views, far, instances = oncoming_scene
-    ev = far_evidence(views, far, instances, min_flow=2.0, threshold=0.008, **SWEEP)
+    ev = far_evidence(views, far, instances, min_flow=2.0, threshold=1.25, **SWEEP)
     moving, evidence = np.zeros((H, W), bool), np.zeros((H, W), bool)
     moving[0, 0] = evidence[0, 0] = True  # outside the instance: kept
     m, e = far_decisions(moving, evidence, instances, ev)
@@ -154,5 +154,5 @@ def test_slivers_are_not_swept(static_scene):
     sliver[0, ys.min() : ys.max() + 1, xs.min() : xs.min() + 4] = True  # 4 px wide, 2 after erosion
     thin = Instances(sliver, ("car",), np.ones(1, np.float32), np.array([1001]))
     assert row_width(sliver[0]) == 4.0 and row_width(np.zeros((3, 3), bool)) == 0.0
-    ev = far_evidence(views, far, thin, min_flow=2.0, threshold=0.008, **SWEEP)
+    ev = far_evidence(views, far, thin, min_flow=2.0, threshold=1.25, **SWEEP)
     assert np.isnan(ev.stereo[0]) and not ev.selected.any()
