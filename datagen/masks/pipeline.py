@@ -20,7 +20,9 @@ instances, depth, moving for previews. k of the match is ``match.track_frames``.
 **Neighbours**: the temporal frames of t are ``reader.temporal_ids`` (t-1 and
 t+1 for ``data.frame_count: 2``, offsets times ``data.dilation``) that exist.
 One is enough; a frame with none is skipped before the run, with the reason
-(:func:`plan_frames`). Matching uses t -/+ ``data.dilation`` where present.
+(:func:`plan_frames`). Matching uses t -/+ ``data.dilation`` where present
+(to t -/+ k times it for ``match.track_frames: k``, frames outside
+``--frames`` included).
 Neighbour inputs are optional: where a neighbour's stage failed, the frame
 is matched (or its occlusion checked) without it, as at a sequence end, and
 that result is not cached (``StageInput.optional``), so the next run redoes

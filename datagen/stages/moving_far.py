@@ -48,7 +48,7 @@ normalisation of docs/design.md: nothing here feeds the network.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 import torch
@@ -57,12 +57,15 @@ import torch.nn.functional as F
 from datagen.stages.silhouette import eroded_masks
 from datagen.stages.types import Instances
 from datagen.stages.views import KeyframeViews, unit_image
+from datagen.threads import fixed_threads
 
 HIGH_PASS_WINDOW = 3  # the grey image minus its 3 x 3 mean
 EROSION = 1  # pixels removed from each outline (it carries the background)
 OFF_GRID = 4.0  # a grid coordinate outside [-1, 1]: zero padding, outside share 0
 FINE_SPAN = 2  # the fine sweep covers +-2 coarse steps around the coarse minimum
-INSIDE_SHARE = 0.999  # a bilinear sample counts when (nearly) all its weight is inside the frame
+INSIDE_SHARE = 0.999
+# The sweeps are many small tensor operations: one thread is fastest (and the result independent of workflow.threads).
+SWEEP_THREADS = 1  # a bilinear sample counts when (nearly) all its weight is inside the frame
 
 
 @dataclass(frozen=True)
@@ -128,8 +131,11 @@ def sweep_costs(
     ys: np.ndarray,
     inverse_depths: np.ndarray,
     intrinsics: np.ndarray,
+    owner: Optional[np.ndarray] = None,
 ) -> np.ndarray:
-    """Mean cost of every inverse-depth hypothesis for a set of keyframe pixels, over frames.
+    """Mean cost of every inverse-depth hypothesis for sets of keyframe pixels, over frames.
+
+    Several instances are swept in one pass: ``owner`` gives each pixel's set.
 
     Args:
         reference: (1, 1, H, W) high-passed keyframe.
@@ -138,13 +144,22 @@ def sweep_costs(
         transforms: (F, 4, 4) keyframe camera -> each frame's camera.
         xs: (P,) pixel x coordinates in the keyframe.
         ys: (P,) pixel y coordinates.
-        inverse_depths: (D,) hypotheses, 1/m, positive.
+        inverse_depths: (D,) hypotheses shared by every set, or (N, D) per
+            set, 1/m, positive.
         intrinsics: (4, 4) K, shared by every camera.
+        owner: (P,) int, the set (0 .. N-1) of each pixel; None: one set.
 
     Returns:
-        (D,) float64 mean absolute difference over the pixel-frame pairs that
-        land inside their frame (NaN where none does).
+        (N, D) float64 mean absolute difference per set over its pixel-frame
+        pairs that land inside their frame (NaN where none does); (D,) when
+        ``owner`` is None.
     """
+    single = owner is None
+    owner = np.zeros(len(xs), np.int64) if single else np.asarray(owner, np.int64)
+    q_sets = np.asarray(inverse_depths, np.float64)
+    n = int(owner.max()) + 1 if len(owner) else 0
+    if q_sets.ndim == 1:
+        q_sets = np.broadcast_to(q_sets, (n, len(q_sets)))
     h, w = reference.shape[-2:]
     k = np.asarray(intrinsics, np.float64)[:3, :3]
     rays = np.linalg.solve(k, np.stack([xs, ys, np.ones_like(xs)]).astype(np.float64))  # (3, P)
@@ -154,7 +169,7 @@ def sweep_costs(
     # A point at inverse depth q, times q, is R r + t q: its projection is linear in q over linear in q.
     a = torch.from_numpy(grid_k @ t[:, :3, :3] @ rays).float()[:, None]  # (F, 1, 3, P)
     b = torch.from_numpy(grid_k @ t[:, :3, 3:]).float()[:, None]  # (F, 1, 3, 1)
-    q = torch.from_numpy(np.asarray(inverse_depths, np.float32))[None, :, None]  # (1, D, 1)
+    q = torch.from_numpy(q_sets[owner].T.astype(np.float32))[None]  # (1, D, P): each pixel its set's hypotheses
     z = a[:, :, 2] + b[:, :, 2] * q  # (F, D, P), z times q: positive in front of the camera
     gu = (a[:, :, 0] + b[:, :, 0] * q) / z - 1
     gv = (a[:, :, 1] + b[:, :, 1] * q) / z - 1
@@ -162,10 +177,13 @@ def sweep_costs(
     sampled = F.grid_sample(others, torch.stack([gu, gv], dim=-1), mode="bilinear", align_corners=True)
     inside = sampled[:, 1] > INSIDE_SHARE  # (F, D, P)
     ref = reference[0, 0, torch.from_numpy(ys), torch.from_numpy(xs)]  # (P,)
-    diff = (sampled[:, 0] - ref).abs_().mul_(inside)
-    total = diff.sum(dim=(0, 2)).double()
-    count = inside.sum(dim=(0, 2)).double()
-    return torch.where(count > 0, total / count.clamp_min(1), torch.full_like(total, float("nan"))).numpy()
+    diff = (sampled[:, 0] - ref).abs_().mul_(inside).double().sum(dim=0)  # (D, P)
+    hits = inside.sum(dim=0).double()  # (D, P)
+    index = torch.from_numpy(owner)
+    total = torch.zeros(diff.shape[0], n, dtype=torch.float64).index_add_(1, index, diff)
+    count = torch.zeros(diff.shape[0], n, dtype=torch.float64).index_add_(1, index, hits)
+    cost = torch.where(count > 0, total / count.clamp_min(1), torch.full_like(total, float("nan"))).T.numpy()
+    return cost[0] if single else cost
 
 
 def best_inverse_depth(cost: np.ndarray, inverse_depths: np.ndarray, min_margin: float) -> tuple[float, int]:
@@ -206,24 +224,41 @@ def sweep(
     steps: int,
     min_margin: float,
     ends_valid: bool = True,
-) -> float:
-    """The best inverse depth (1/m) of a pixel set: ``steps`` hypotheses, then as many again within +-2 steps.
+    owner: Optional[np.ndarray] = None,
+) -> np.ndarray:
+    """The best inverse depth (1/m) of each pixel set: ``steps`` hypotheses, then as many again within +-2 steps.
 
     The margin test is taken on the coarse sweep (which spans the range); NaN
     when it fails, or when the coarse minimum is at an end of the range and
     ``ends_valid`` is False (for the stereo sweep: nothing there to tell apart).
+
+    Returns:
+        (N,) float64, one per set of ``owner`` (one set when None).
     """
     lo, hi = sorted(inverse_depth_range)
     coarse = np.linspace(lo, hi, steps)
-    best, i = best_inverse_depth(
-        sweep_costs(reference, others, transforms, xs, ys, coarse, intrinsics), coarse, min_margin
-    )
-    if not np.isfinite(best) or (not ends_valid and i in (0, steps - 1)):
-        return float("nan")
+    owner = np.zeros(len(xs), np.int64) if owner is None else owner
+    costs = sweep_costs(reference, others, transforms, xs, ys, coarse, intrinsics, owner)
     step = coarse[1] - coarse[0]
-    fine = np.linspace(max(coarse[i] - FINE_SPAN * step, lo), min(coarse[i] + FINE_SPAN * step, hi), steps)
-    refined, _ = best_inverse_depth(sweep_costs(reference, others, transforms, xs, ys, fine, intrinsics), fine, 0.0)
-    return refined if np.isfinite(refined) else best
+    best = np.full(len(costs), np.nan)
+    fine = np.repeat(coarse[None], len(costs), axis=0)
+    for n, cost in enumerate(costs):
+        value, i = best_inverse_depth(cost, coarse, min_margin)
+        if np.isfinite(value) and (ends_valid or i not in (0, steps - 1)):
+            best[n] = value
+            fine[n] = np.linspace(max(coarse[i] - FINE_SPAN * step, lo), min(coarse[i] + FINE_SPAN * step, hi), steps)
+    todo = np.isfinite(best)
+    if todo.any():
+        keep = todo[owner]
+        renumber = np.cumsum(todo) - 1
+        refined = sweep_costs(
+            reference, others, transforms, xs[keep], ys[keep], fine[todo], intrinsics, renumber[owner[keep]]
+        )
+        for n, cost in zip(np.flatnonzero(todo), refined):
+            value, _ = best_inverse_depth(cost, fine[n], 0.0)
+            if np.isfinite(value):
+                best[n] = value
+    return best
 
 
 def row_width(mask: np.ndarray) -> float:
@@ -282,6 +317,21 @@ def far_evidence(
             extent along the stereo baseline and matches at many disparities).
         threshold: ``moving.far_ratio_threshold`` (> 1).
     """
+    with fixed_threads(SWEEP_THREADS):
+        return _far_evidence(
+            views,
+            far,
+            instances,
+            (inverse_depth_range, steps, min_margin),
+            min_flow,
+            min_pixels,
+            max_pixels,
+            min_width,
+            threshold,
+        )
+
+
+def _far_evidence(views, far, instances, sweep_args, min_flow, min_pixels, max_pixels, min_width, threshold):
     n = len(instances)
     nan = np.full(n, np.nan)
     out = dict(stereo=nan.copy(), temporal=nan.copy(), near_flow=nan.copy(), far_flow=nan.copy())
@@ -294,6 +344,7 @@ def far_evidence(
         frames = sampled_frames([*views.frames, *far.frames])
         frame_t = np.stack(near_t + [relative(p, views.pose) for p in far.poses])
         inner = eroded_masks(instances.masks, EROSION)
+        pixels = {}
         for i in range(n):
             ys, xs = np.nonzero(inner[i])
             if len(xs) < min_pixels or row_width(inner[i]) < min_width:
@@ -301,26 +352,48 @@ def far_evidence(
             if len(xs) > max_pixels:  # an even subset: the sweep's cost is per pixel
                 keep = np.linspace(0, len(xs) - 1, max_pixels).round().astype(np.int64)
                 ys, xs = ys[keep], xs[keep]
-            stereo = sweep(
-                key, stereo_img, stereo_t, xs, ys, views.intrinsics, inverse_depth_range, steps, min_margin, False
-            )
-            out["stereo"][i] = stereo
-            if not np.isfinite(stereo) or stereo <= 0:
+            pixels[i] = (xs, ys)
+        swept = list(pixels)
+        stereo = batched_sweep(key, stereo_img, stereo_t, pixels, swept, views.intrinsics, sweep_args, False)
+        for i, value in zip(swept, stereo):
+            out["stereo"][i] = value
+            if not np.isfinite(value) or value <= 0:
                 continue
-            near = max(static_flow(xs, ys, stereo, views.intrinsics, t) for t in near_t)
+            xs, ys = pixels[i]
+            near = max(static_flow(xs, ys, value, views.intrinsics, t) for t in near_t)
             out["near_flow"][i] = near
-            if near >= min_flow:
-                continue  # the per-pixel rule resolves it
-            selected[i] = True
-            farthest = max(static_flow(xs, ys, stereo, views.intrinsics, t) for t in frame_t)
-            out["far_flow"][i] = farthest
-            temporal = sweep(key, frames, frame_t, xs, ys, views.intrinsics, inverse_depth_range, steps, min_margin)
-            out["temporal"][i] = temporal
-            if farthest < min_flow or not np.isfinite(temporal):
+            if near < min_flow:  # else the per-pixel rule resolves it
+                selected[i] = True
+                out["far_flow"][i] = max(static_flow(xs, ys, value, views.intrinsics, t) for t in frame_t)
+        chosen = list(np.flatnonzero(selected))
+        temporal = batched_sweep(key, frames, frame_t, pixels, chosen, views.intrinsics, sweep_args, True)
+        for i, value in zip(chosen, temporal):
+            out["temporal"][i] = value
+            if out["far_flow"][i] < min_flow or not np.isfinite(value):
                 continue
             decided[i] = True
-            moving[i] = max(temporal / stereo, stereo / temporal) > threshold
+            stereo_i = out["stereo"][i]
+            moving[i] = max(value / stereo_i, stereo_i / value) > threshold
     return FarEvidence(**out, selected=selected, decided=decided, moving=moving)
+
+
+def batched_sweep(
+    reference: torch.Tensor,
+    others: torch.Tensor,
+    transforms: np.ndarray,
+    pixels: dict,
+    which: list,
+    intrinsics: np.ndarray,
+    sweep_args: tuple,
+    ends_valid: bool,
+) -> np.ndarray:
+    """:func:`sweep` of the instances ``which`` (``pixels[i]`` = their (xs, ys)) in one pass; (len(which),)."""
+    if not which:
+        return np.zeros(0)
+    xs = np.concatenate([pixels[i][0] for i in which])
+    ys = np.concatenate([pixels[i][1] for i in which])
+    owner = np.repeat(np.arange(len(which)), [len(pixels[i][0]) for i in which])
+    return sweep(reference, others, transforms, xs, ys, intrinsics, *sweep_args, ends_valid, owner)
 
 
 def far_decisions(
