@@ -7,9 +7,9 @@ criteria of the paper say nothing reliable. This step decides those
 instances on their own, with two depths each estimated once per instance
 over all its pixels:
 
-* the *stereo* inverse depth: the inverse depth whose warp of the right
-  image fits the instance's pixels best (a per-instance plane-free sweep,
-  like the stereo cost volume restricted to the instance);
+* the *stereo* inverse depth: the one inverse depth for all the instance's
+  pixels whose warp of the right image fits them best (a fronto-parallel
+  sweep, like the stereo cost volume restricted to the instance);
 * the *temporal* inverse depth: the same sweep against every temporal frame
   t-k .. t+k the sequence has (``moving.far_frames: k``), the costs averaged
   over the frames, with the camera motion of the poses. k frames give k
@@ -31,8 +31,8 @@ Which instances: those whose static-scene motion between t and t-1 / t+1
 ``moving.far_min_flow`` pixels, i.e. too small for the per-pixel rule, and
 whose stereo sweep has a clear minimum inside the range (an instance
 narrower than ``moving.far_min_width`` pixels is not swept: it is left to
-the per-pixel rule).
-Their decision replaces the pooled vote (:func:`far_decisions`), or leaves
+the per-pixel rule). Their decision replaces the pooled vote
+(:func:`far_decisions`), or leaves
 them undecided when a sweep has no clear minimum (the best cost must beat
 the sweep's median by ``moving.far_min_margin``, relative) or their motion
 is still below ``far_min_flow`` pixels at the farthest frame.
@@ -332,6 +332,7 @@ def far_evidence(
 
 
 def _far_evidence(views, far, instances, sweep_args, min_flow, min_pixels, max_pixels, min_width, threshold):
+    """:func:`far_evidence` on the caller's threads; ``sweep_args`` = (range, steps, min_margin)."""
     n = len(instances)
     nan = np.full(n, np.nan)
     out = dict(stereo=nan.copy(), temporal=nan.copy(), near_flow=nan.copy(), far_flow=nan.copy())
