@@ -66,14 +66,18 @@ def test_frames_range_and_rerun_from_cache(small_synth, tmp_path, capsys):
     assert "0 to compute" in capsys.readouterr().err
 
 
-def test_a_corrupt_image_fails_its_frames_and_the_rest_complete(small_synth, small_masks, tmp_path, capsys):
+NEAR_ONLY = ["--set", "moving.far_frames=0", "--set", "match.track_frames=1"]
+
+
+def test_a_corrupt_image_fails_its_frames_and_the_rest_complete(small_synth, tmp_path, capsys):
+    # The neighbourhood of t-1, t+1 only: far evidence (moving.far_frames) reads frames to t-4, t+4.
     dataset = small_synth
     broken = tmp_path / "broken"
     shutil.copytree(dataset, broken)
     image = broken / "sequences/00/image_2/000000.png"
     image.write_bytes(image.read_bytes()[:200])  # the header survives validation, decoding fails
     out = tmp_path / "out"
-    assert build(broken, out) == 1
+    assert build(broken, out, *NEAR_ONLY) == 1
     captured = capsys.readouterr()
     summary = json.loads((out / "summary.json").read_text())
     failed = {(p["frame_id"], p["stage"]) for p in summary["failures"]}
@@ -93,16 +97,16 @@ def test_a_corrupt_image_fails_its_frames_and_the_rest_complete(small_synth, sma
     # After the fix, the same command recomputes the failed and the partial
     # results, reuses the rest, and gives the masks of a clean run.
     shutil.copy2(dataset / "sequences/00/image_2/000000.png", image)
-    assert build(broken, out) == 0
+    assert build(broken, out, *NEAR_ONLY) == 0
     status = {(t["stage"], t["frame"]): t["status"] for t in read_manifest(out / ".work")["tasks"]}
     assert all(status[("match", f)] == "computed" for f in (0, 1, 2)) and status[("match", 4)] == "cached"
     assert status[("depth", 3)] == "cached"  # frame 3 never read frame 0
+    clean = tmp_path / "clean"
+    assert build(dataset, clean, *NEAR_ONLY) == 0
     for name in ("mvobj_mask", "aux"):
-        for f in sorted((small_masks / "sequences/00" / name).iterdir()):
+        for f in sorted((clean / "sequences/00" / name).iterdir()):
             assert f.read_bytes() == (out / "sequences/00" / name / f.name).read_bytes(), f.name
-    assert (small_masks / "sequences/00/index_mask.json").read_bytes() == (
-        out / "sequences/00/index_mask.json"
-    ).read_bytes()
+    assert (clean / "sequences/00/index_mask.json").read_bytes() == (out / "sequences/00/index_mask.json").read_bytes()
 
 
 def _break_poses(root):

@@ -287,11 +287,16 @@ def test_rewriting_a_dataset_file_recomputes_the_frames_that_read_it(synth, tmp_
     seq = dataset / "sequences" / SEQ
 
     # the left image of one frame: depth and moving of it and of the frames that read it as a neighbour
+    # (the moving stage also as a far frame, moving.far_frames)
     _rewrite_png(seq / "image_2" / f"{REWRITTEN:06d}.png")
     assert main(_argv(dataset, out, "--workers", "0")) == 0
     readers = {REWRITTEN - 1, REWRITTEN, REWRITTEN + 1} & set(range(FRAMES))
-    expected = _expected({"depth": readers, "moving": readers}, config)
-    assert expected["instances"] == set() and min(expected["match"]) > 0  # frame 0 is untouched
+    far = max(1, config.moving.far_frames)
+    far_readers = set(range(REWRITTEN - far, REWRITTEN + far + 1)) & set(range(FRAMES))
+    expected = _expected({"depth": readers, "moving": far_readers}, config)
+    assert expected["instances"] == set()
+    if REWRITTEN - far - config.match.track_frames > 0:
+        assert min(expected["match"]) > 0  # frame 0 is untouched
     assert _computed(work) == {**{s: expected[s] for s in ("depth", "moving", "match")}, "export": {None}}
 
     # an instance PNG: that frame's instances, then what consumes them
