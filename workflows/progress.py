@@ -21,6 +21,7 @@ from workflows.task_runner import Outcome
 
 TTY_REFRESH_S = 0.5  # redraw period of the live bars
 FAILURES_LISTED = 10  # failures named in the summary; the report has them all
+REASONS_LISTED = 3  # reruns and repairs named in the summary; the report has them all
 
 
 class _StageCount:
@@ -103,7 +104,10 @@ class RunProgress:
         rate = c.computed / elapsed if elapsed > 0 else 0.0
         eta = f"done in {elapsed:.1f}s" if c.done >= c.total else eta_text(c.total - c.done, rate)
         extra = "".join(f"  {n} {what}" for n, what in ((c.cached, "cached"), (c.failed, "failed")) if n)
-        return f"{name:<{LABEL_WIDTH}} {render_bar(c.done, c.total, BAR_WIDTH)} {c.done}/{c.total}  {rate:.2f}/s  {eta}{extra}"
+        return (
+            f"{name:<{LABEL_WIDTH}} {render_bar(c.done, c.total, BAR_WIDTH)} {c.done}/{c.total}  "
+            f"{rate:.2f}/s  {eta}{extra}"
+        )
 
     def _tick(self) -> None:
         period = TTY_REFRESH_S if self.tty else self.interval_s
@@ -131,7 +135,10 @@ class RunProgress:
 
 def format_summary(report: RunReport, report_path: Optional[str] = None) -> str:
     """The final table: tasks, computed/cached/failed/skipped and seconds per stage."""
-    head = f"{'stage':<{LABEL_WIDTH}} {'tasks':>6} {'computed':>9} {'cached':>7} {'failed':>7} {'skipped':>8} {'task s':>8} {'wall s':>8}"
+    head = (
+        f"{'stage':<{LABEL_WIDTH}} {'tasks':>6} {'computed':>9} {'cached':>7} {'failed':>7} {'skipped':>8} "
+        f"{'task s':>8} {'wall s':>8}"
+    )
     lines = [head, "-" * len(head)]
     for name, s in report.stages.items():
         lines.append(
@@ -157,7 +164,25 @@ def format_summary(report: RunReport, report_path: Optional[str] = None) -> str:
         lines.append(
             f"{partial} task(s) ran without a failed input (partial results, not cached: the next run redoes them)"
         )
+    if report.rerun:
+        lines.append(f"{len(report.rerun)} cached task(s) ran again: " + _reasons(report.rerun))
+    if report.repaired:
+        lines.append(
+            f"{len(report.repaired)} corrupt cache entr{'y' if len(report.repaired) == 1 else 'ies'} "
+            "deleted and recomputed: " + _reasons(report.repaired)
+        )
     cancelled = len(report.with_status("cancelled"))
     if cancelled:
         lines.append(f"{cancelled} task(s) not run (the run stopped early)")
     return "\n".join(lines)
+
+
+def _reasons(items: list[dict]) -> str:
+    """``depth of sequence 00, frame 3 (why); ...`` for the first few items."""
+    text = "; ".join(
+        f"{i['stage']} of sequence {i['sequence']}, "
+        + ("all frames" if i["frame"] is None else f"frame {i['frame']}")
+        + f" ({i['reason']})"
+        for i in items[:REASONS_LISTED]
+    )
+    return text + (f"; ... and {len(items) - REASONS_LISTED} more" if len(items) > REASONS_LISTED else "")

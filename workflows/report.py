@@ -39,6 +39,7 @@ class StageStats:
     wall_s: float = 0.0
 
     def done(self) -> int:
+        """Tasks finished so far, whatever their outcome."""
         return self.computed + self.cached + self.failed + self.skipped + self.cancelled
 
 
@@ -81,6 +82,11 @@ class RunReport:
         setup_s: seconds before the first task was handed out (graph, cluster start).
         frames: frames planned.
         removed_temp_files: leftovers of killed writers removed at start.
+        rerun: cached tasks run again because the command's check found
+            what they wrote outside the cache missing or different
+            (``{sequence, frame, stage, reason}``).
+        repaired: corrupt cache entries (bytes not matching their checksum)
+            that were deleted and recomputed (``{sequence, frame, stage, reason}``).
     """
 
     status: str
@@ -93,13 +99,17 @@ class RunReport:
     frames: int = 0
     removed_temp_files: int = 0
     setup_s: float = 0.0
+    rerun: list[dict] = field(default_factory=list)
+    repaired: list[dict] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
+        """The process exit code of the run's status."""
         return EXIT_CODES[self.status]
 
     @property
     def wall_s(self) -> float:
+        """Seconds from start to finish."""
         return self.finished - self.started
 
     @property
@@ -109,9 +119,11 @@ class RunReport:
         return self.frames / run_s if run_s > 0 else 0.0
 
     def with_status(self, status: str) -> list[Outcome]:
+        """The outcomes with this status."""
         return [o for o in self.outcomes if o.status == status]
 
     def to_json(self) -> dict:
+        """The report as the versioned JSON document (status, times, stage statistics, failures)."""
         return {
             "schema_version": REPORT_SCHEMA_VERSION,
             "status": self.status,
@@ -151,11 +163,13 @@ class RunReport:
                 if o.partial
             ],
             "cancelled": len(self.with_status(CANCELLED)),
+            "rerun": list(self.rerun),
+            "repaired": list(self.repaired),
         }
 
     def write(self, path: Path) -> Path:
-        """Write the report atomically."""
-        return write_json_atomic(Path(path), self.to_json())
+        """Write the report atomically (an OSError names the file)."""
+        return write_json_named(Path(path), self.to_json())
 
 
 def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], started: float) -> Path:
@@ -195,7 +209,17 @@ def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], star
         "cached": sum(t["status"] == CACHED for t in tasks),
         "tasks": tasks,
     }
-    return write_json_atomic(work_dir / MANIFEST_NAME, doc)
+    return write_json_named(work_dir / MANIFEST_NAME, doc)
+
+
+def write_json_named(path: Path, doc: dict) -> Path:
+    """:func:`monorec.files.write_json_atomic`, with the file named in an OSError (a full disk)."""
+    try:
+        return write_json_atomic(path, doc)
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
 
 
 def run_status(outcomes: Iterable[Outcome], interrupted: bool = False) -> str:

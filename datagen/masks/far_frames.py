@@ -8,11 +8,13 @@ poses) for :func:`datagen.stages.moving_far.far_evidence`, and
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from datagen.config import PipelineConfig
 from datagen.run_resources import sequence_reader
-from datagen.stages.moving_far import FarViews
+
+if TYPE_CHECKING:
+    from datagen.stages.moving_far import FarViews
 
 
 def far_ids(reader: Any, frame_id: int, config: PipelineConfig) -> list[int]:
@@ -24,6 +26,8 @@ def far_ids(reader: Any, frame_id: int, config: PipelineConfig) -> list[int]:
 
 def read_far_views(reader: Any, frame_id: int, config: PipelineConfig) -> FarViews:
     """The frames of :func:`far_ids` with their poses, read at the target size."""
+    from datagen.stages.moving_far import FarViews  # torch: imported where a stage runs, not by the command
+
     ids = far_ids(reader, frame_id, config)
     return FarViews(tuple(ids), tuple(reader.read_image(i) for i in ids), tuple(reader.pose(i) for i in ids))
 

@@ -7,6 +7,7 @@ OUT/sequences/<seq>/index_mask.json              {"168": true, ...}, one key per
 OUT/sequences/<seq>/aux/<frame:06d>.json         every instance and its decision
 OUT/sequences/<seq>/aux/<frame:06d>.png          preview grid
 OUT/summary.json                                 run summary
+OUT/record.json                                  what the exports wrote (datagen.masks.record)
 ```
 
 The first two are exactly what the official MonoRec loader
@@ -150,32 +151,36 @@ def read_json(path: Path, what: str) -> Any:
 def write_mask(
     out: PathLike, sequence: str, frame_id: int, mask: np.ndarray, target_hw: Optional[tuple[int, int]] = None
 ) -> Path:
-    """Write the aux mask of a frame as an (H, W) bool ``.npy``.
+    """Write the aux mask of a frame as an (H, W) bool ``.npy`` (see :func:`mask_bytes`)."""
+    return write_bytes_atomic(mask_path(out, sequence, frame_id), mask_bytes(mask, target_hw))
+
+
+def mask_bytes(mask: np.ndarray, target_hw: Optional[tuple[int, int]] = None) -> bytes:
+    """The ``.npy`` bytes of an aux mask (``OUT/sequences/<seq>/mvobj_mask/<frame:06d>.npy``).
 
     Args:
-        out: the output root.
-        sequence: the sequence name.
-        frame_id: the frame.
         mask: (H, W) bool (or 0/1 integers), the union of accepted instances.
         target_hw: when given, the mask must have this shape.
     """
-    return _write_bool_map(mask_path(out, sequence, frame_id), mask, target_hw)
+    return _bool_map_bytes(mask, target_hw)
 
 
 def write_ignore(
     out: PathLike, sequence: str, frame_id: int, ignore: np.ndarray, target_hw: Optional[tuple[int, int]] = None
 ) -> Path:
-    """Write the ignore mask of a frame (``mvobj_ignore``) as an (H, W) bool ``.npy``, like :func:`write_mask`.
+    """Write the ignore mask of a frame (``mvobj_ignore``) as an (H, W) bool ``.npy`` (see :func:`ignore_bytes`)."""
+    return write_bytes_atomic(ignore_path(out, sequence, frame_id), ignore_bytes(ignore, target_hw))
+
+
+def ignore_bytes(ignore: np.ndarray, target_hw: Optional[tuple[int, int]] = None) -> bytes:
+    """The ``.npy`` bytes of an ignore mask (``OUT/sequences/<seq>/mvobj_ignore/<frame:06d>.npy``).
 
     Args:
-        out: the output root.
-        sequence: the sequence name.
-        frame_id: the frame.
         ignore: (H, W) bool, the pixels of the frame's undecided instances that
             are not in its aux mask (:func:`datagen.stages.matching.undecided_pixels`).
         target_hw: when given, the mask must have this shape.
     """
-    return _write_bool_map(ignore_path(out, sequence, frame_id), ignore, target_hw)
+    return _bool_map_bytes(ignore, target_hw)
 
 
 def read_ignore(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
@@ -183,8 +188,8 @@ def read_ignore(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
     return load_mask_file(ignore_path(out, sequence, frame_id))
 
 
-def _write_bool_map(path: Path, mask: np.ndarray, target_hw: Optional[tuple[int, int]]) -> Path:
-    """``np.save`` of an (H, W) bool map at ``path``, atomically; 0/1 integers are accepted."""
+def _bool_map_bytes(mask: np.ndarray, target_hw: Optional[tuple[int, int]]) -> bytes:
+    """``np.save`` bytes of an (H, W) bool map; 0/1 integers are accepted."""
     mask = np.asarray(mask)
     if mask.ndim != 2:
         raise ValueError(f"mask must be (H, W), got shape {mask.shape}")
@@ -196,7 +201,7 @@ def _write_bool_map(path: Path, mask: np.ndarray, target_hw: Optional[tuple[int,
         mask = mask.astype(bool)
     buf = io.BytesIO()
     np.save(buf, np.ascontiguousarray(mask), allow_pickle=False)
-    return write_bytes_atomic(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def read_mask(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
@@ -231,9 +236,16 @@ def list_masks(out: PathLike, sequence: str) -> dict[int, Path]:
 
 
 def write_index_mask(out: PathLike, sequence: str, has_moving_object: Mapping[int, bool]) -> Path:
-    """Write ``index_mask.json``: ``{"<frame id>": true/false}``, sorted by frame id.
+    """Write ``index_mask.json`` (see :func:`index_mask_bytes`)."""
+    return write_bytes_atomic(index_mask_path(out, sequence), index_mask_bytes(has_moving_object))
+
+
+def index_mask_bytes(has_moving_object: Mapping[int, bool]) -> bytes:
+    """The bytes of ``index_mask.json``: ``{"<frame id>": true/false}``, sorted by frame id.
 
     Args:
+        out: the output root; the file is ``OUT/sequences/<seq>/index_mask.json``.
+        sequence: the sequence name.
         has_moving_object: frame id -> whether its aux mask is non-empty, one
             entry per frame processed. Keys are written as ``str(int(frame_id))``
             (no zero padding), as the official loader looks them up.
@@ -243,8 +255,7 @@ def write_index_mask(out: PathLike, sequence: str, has_moving_object: Mapping[in
         _frame_name(frame_id, "")  # validates the id
         entries[str(frame_id)] = bool(has_moving_object[frame_id])
     # Not canonical_json: its sort_keys would order "10" before "9".
-    text = json.dumps(entries, indent=1) + "\n"
-    return write_bytes_atomic(index_mask_path(out, sequence), text.encode())
+    return (json.dumps(entries, indent=1) + "\n").encode()
 
 
 def read_index_mask(out: PathLike, sequence: str) -> dict[int, bool]:
@@ -275,10 +286,12 @@ def aux_document(
     """The content of ``aux/<frame>.json`` (schema :data:`AUX_SCHEMA_VERSION`).
 
     Args:
-        sequence, frame_id: the frame.
+        sequence: the frame's sequence.
+        frame_id: the frame's id.
         result: the match stage's result for it.
-        previous_frame, next_frame: the neighbour frame ids whose instances were
-            used for matching (None at a sequence end).
+        previous_frame: the id of the frame before whose instances were used
+            for matching (None at the sequence's start).
+        next_frame: likewise the frame after (None at the sequence's end).
         extra: more top-level fields (e.g. backend names); must not clash.
     """
     records = [_record(r) for r in result.records]
@@ -337,6 +350,11 @@ def write_aux(
     return write_bytes_atomic(aux_json_path(out, sequence, frame_id), canonical_json(doc).encode())
 
 
+def aux_bytes(doc: Mapping[str, Any]) -> bytes:
+    """The bytes of ``aux/<frame>.json`` for an :func:`aux_document`."""
+    return canonical_json(doc).encode()
+
+
 def read_aux(out: PathLike, sequence: str, frame_id: int) -> dict:
     """The aux document of a frame; raises on an unknown schema version."""
     path = aux_json_path(out, sequence, frame_id)
@@ -380,6 +398,11 @@ def records_from_aux(doc: Mapping[str, Any]) -> tuple[InstanceRecord, ...]:
 
 def write_preview(out: PathLike, sequence: str, frame_id: int, image: np.ndarray) -> Path:
     """Write ``aux/<frame>.png`` from an (h, w, 3) uint8 RGB image (:mod:`datagen.masks.previews`)."""
+    return write_bytes_atomic(preview_path(out, sequence, frame_id), preview_bytes(image, frame_id))
+
+
+def preview_bytes(image: np.ndarray, frame_id: int) -> bytes:
+    """The PNG bytes of a preview, from an (h, w, 3) uint8 RGB image."""
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"preview must be (h, w, 3) uint8 RGB, got {image.shape} {image.dtype}")
     ok, encoded = cv2.imencode(
@@ -387,7 +410,7 @@ def write_preview(out: PathLike, sequence: str, frame_id: int, image: np.ndarray
     )
     if not ok:
         raise RuntimeError(f"OpenCV could not encode the preview of frame {frame_id}")
-    return write_bytes_atomic(preview_path(out, sequence, frame_id), encoded.tobytes())
+    return encoded.tobytes()
 
 
 def read_preview(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:

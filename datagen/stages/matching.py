@@ -398,9 +398,9 @@ def match_instances(
     """:func:`score_instances` then :func:`match_frame`, from per-pixel maps.
 
     Args:
-        instances: frame t's instances, masks (N, H, W).
-        moving: (H, W) bool moving map of frame t.
-        evidence: (H, W) bool evidence map of frame t.
+        instances: frame t's instances (masks (N, H, W)).
+        moving: (H, W) bool moving pixels of frame t.
+        evidence: (H, W) bool pixels of frame t with enough valid criteria.
         previous: ``(instances, moving, evidence)`` of t-1, or None.
         following: ``(instances, moving, evidence)`` of t+1, or None.
         iou_threshold: ``match.iou_threshold``.

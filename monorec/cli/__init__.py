@@ -3,7 +3,8 @@
 ``monorec train --config configs/train/<stage>.yaml --shards SHARDS --out DIR``,
 ``monorec predict --checkpoint CKPT --shards SHARDS --out DIR``,
 ``monorec evaluate --checkpoint CKPT --shards SHARDS [--json FILE]``
-(docs/training.md). Exit codes: 0 done, 2 bad input (config, shards,
+(docs/training.md), ``monorec pointcloud --checkpoint CKPT --shards SHARDS --out cloud.ply``
+(docs/pointcloud.md). Exit codes: 0 done, 2 bad input (config, shards,
 checkpoint; a message names it), 130 interrupted.
 """
 
@@ -12,20 +13,32 @@ from __future__ import annotations
 import argparse
 from typing import Optional, Sequence
 
-from monorec.cli import evaluate, predict, train
 from monorec.cli.common import run_guarded
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``monorec`` argument parser with every subcommand registered."""
+    # Imported here: ``datagen`` imports monorec.cli.common, and must not load torch with it.
+    from monorec.cli import evaluate, pointcloud, predict, train
+
     parser = argparse.ArgumentParser(prog="monorec", description="Train, run and evaluate MonoRec on HDF5 shards.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     train.register(sub)
     predict.register(sub)
     evaluate.register(sub)
+    pointcloud.register(sub)
     return parser
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the ``monorec`` command line.
+
+    Args:
+        argv: arguments without the program name; None reads ``sys.argv``.
+
+    Returns:
+        The process exit code (2 and the help text when no command is given).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
