@@ -124,7 +124,7 @@ def main() -> int:
             )
     print(
         f"build-masks on the CPU (workflow.threads={args.threads}), {args.frames} frames of {SIZE[1]}x{SIZE[0]}, "
-        f"{args.repeats} repeats; seconds per frame (median; export: per sequence)"
+        f"{args.repeats} repeats; seconds per frame (median; export: one task per frame)"
     )
     head = (
         f"{'case':<16}" + "".join(f"{s:>10}" for s in STAGES) + f"{'frames/s':>10}   setup s (first task, model build)"
