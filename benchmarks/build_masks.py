@@ -64,6 +64,9 @@ CASES = {
 STAGES = ("instances", "depth", "moving", "match", "export", "index")
 DEPTH_GOAL = 0.25  # new / old classical depth, s/frame (issue 12)
 PIPELINE_GOAL = 0.4  # whole-pipeline s/frame over the official cost volume
+OPTIONS_GOAL = 1.5  # classical.yaml as shipped over the same with issue 13's options off, s/frame
+# Issue 13's options (far evidence, track pooling) off: the baseline of the 1.5x bar (--cases classical classical-off).
+CASES["classical-off"] = ["moving.far_frames=0", "match.track_frames=1"]
 
 
 def run_case(dataset: Path, overrides: list[str], out: Path, threads: int):
@@ -210,6 +213,7 @@ def main() -> int:
         for threads in args.threads:
             rows, official_s = measure(dataset, args.cases, args.repeats, threads, Path(tmp))
             print_table(rows, threads, args.frames, args.repeats)
+            options_ratio(rows)
             by_case = {r[0]: r for r in rows}
             summary.append((threads, by_case, statistics.median(official_s)))
     print(f"\nsummary: seconds per frame, medians of {args.repeats} alternating repeats (this run only)")
@@ -238,6 +242,14 @@ def main() -> int:
     print(f"goals: depth new/old <= {DEPTH_GOAL}, pipeline/official <= {PIPELINE_GOAL}: {'met' if ok else 'NOT met'}")
     print("load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()), "(other processes share these cores)")
     return 0
+
+
+def options_ratio(rows) -> None:
+    """Seconds per frame of classical.yaml as shipped over the same with issue 13's options off."""
+    spf = {case: s for case, _, _, _, s in rows}
+    if "classical" in spf and "classical-off" in spf:
+        ratio = spf["classical"] / spf["classical-off"]
+        print(f"options on / off, seconds per frame (wall): {ratio:.2f} (goal <= {OPTIONS_GOAL})")
 
 
 if __name__ == "__main__":

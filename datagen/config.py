@@ -239,7 +239,13 @@ class MovingConfig:
     depth_ratio_threshold: float = setting(1.5, "t3: max(D_t/D_t^S, D_t^S/D_t) above this is evidence", gt=1)
     min_votes: int = setting(2, "a pixel is moving when at least this many of the 3 criteria hold", ge=1, le=3)
     temporal_reduction: Literal["mean", "min"] = setting("mean", "combine pe_t' over temporal frames (paper: mean)")
-    min_evidence_pixels: int = setting(20, "instances with fewer pixels of valid evidence are undecided", ge=1)
+    min_evidence_pixels: int = setting(
+        20, "instances with fewer pixels of valid evidence have no moving ratio of their own (0 = no minimum)", ge=0
+    )
+    ratio_over: Literal["evidence", "mask"] = setting(
+        "evidence",
+        "denominator of an instance's moving ratio: its pixels with valid evidence, or all its mask pixels (paper)",
+    )
     min_valid_criteria: int = setting(
         2,
         "valid criteria a pixel needs to be decided (paper: 2); below min_votes, all valid ones must hold",
@@ -267,6 +273,11 @@ class MovingConfig:
         "pixel", "apply the rule per pixel (paper) or to each instance's mean errors and median depth ratio"
     )
     pool_min_pixels: int = setting(5, "instance pooling: valid pixels a criterion needs within an instance", ge=1)
+    pool_min_instance_pixels: int = setting(
+        0,
+        "instance pooling: smaller instances get no pooled decision (left to far evidence, matches, or undecided)",
+        ge=0,
+    )
     silhouette: bool = setting(
         False,
         "instance pooling: a further criterion, the share of an instance's pixels that the camera motion alone "
@@ -288,10 +299,37 @@ class MovingConfig:
         20, "silhouette criterion: counted pixels a temporal frame needs to give a share", ge=1
     )
 
+    far_frames: int = setting(
+        0,
+        "far evidence: instances whose static motion to t-1 / t+1 is below far_min_flow are decided by "
+        "per-instance stereo and temporal depth sweeps over t-k .. t+k (k = this; 0 = off, paper)",
+        ge=0,
+        le=16,
+    )
+    far_min_flow: float = setting(
+        2.0, "far evidence: instances moving less than this (pixels, static scene, t-1 / t+1) are decided by it", ge=0
+    )
+    far_ratio_threshold: float = setting(
+        1.25,
+        "far evidence: moving when max(Z_t/Z_s, Z_s/Z_t) of the temporal and stereo sweeps' depths exceeds this",
+        gt=1,
+    )
+    far_min_margin: float = setting(
+        0.1, "far evidence: a sweep's best cost must beat its median by this share of it (else undecided)", ge=0, le=1
+    )
+    far_steps: int = setting(64, "far evidence: inverse-depth hypotheses of the coarse and of the fine sweep", ge=8)
+    far_min_pixels: int = setting(10, "far evidence: instance pixels (eroded by 1) a sweep needs", ge=1)
+    far_max_pixels: int = setting(128, "far evidence: pixels a sweep uses at most (an even subset)", ge=1)
+    far_min_width: float = setting(
+        4.0, "far evidence: median row width (pixels, mask eroded by 1) an instance needs to be swept", ge=0
+    )
+
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""
         if self.silhouette and self.pooling != "instance":
             return [("silhouette", "needs pooling: instance (it is a criterion on whole instances)")]
+        if self.far_frames and self.pooling != "instance":
+            return [("far_frames", "needs pooling: instance (it decides whole instances)")]
         return []
 
 
@@ -301,6 +339,12 @@ class MatchConfig:
 
     iou_threshold: float = setting(0.25, "minimum IoU with a same-class instance of t-1 / t+1", ge=0, le=1)
     moving_ratio_threshold: float = setting(0.4, "accept when the mean moving-pixel ratio exceeds this", ge=0, le=1)
+    track_frames: int = setting(
+        1,
+        "pool the decision over the instance's track of linked matches to t-k .. t+k (1: t-1, t+1 only, paper)",
+        ge=1,
+        le=16,
+    )
 
 
 @dataclass(frozen=True)
@@ -308,6 +352,9 @@ class ExportConfig:
     """What the mask export writes besides the masks."""
 
     previews: bool = setting(True, "write aux/<frame>.png previews")
+    ignore_mask: bool = setting(
+        False, "also write mvobj_ignore/<frame>.npy: the pixels of undecided instances (not in the mask)"
+    )
 
 
 # --------------------------------------------------------- workflow and shards

@@ -1,8 +1,9 @@
 """The export stages of ``build-masks``: each keyframe's files, in parallel, then each sequence's index.
 
 * ``export`` (per frame): inputs the match of t (for previews also the
-  instances, depth and moving of t); writes ``mvobj_mask/<t>.npy``,
-  ``aux/<t>.json`` and ``aux/<t>.png``; returns :func:`export_result`.
+  instances, depth and moving of t, for ``export.ignore_mask`` its
+  instances); writes ``mvobj_mask/<t>.npy``, ``aux/<t>.json``,
+  ``aux/<t>.png`` and ``mvobj_ignore/<t>.npy``; returns :func:`export_result`.
 * ``index`` (per sequence): inputs the export of every frame (optional);
   writes ``index_mask.json``; returns counts and the file's entry.
 
@@ -28,6 +29,7 @@ from datagen.config import PipelineConfig
 from datagen.masks import outputs
 from datagen.masks.record import write_files
 from datagen.run_resources import sequence_reader
+from datagen.stages.matching import undecided_pixels
 from datagen.stages.types import FrameDecision
 from monorec.config import config_hash
 
@@ -60,7 +62,9 @@ def frame_files(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> dict
     """Every file the export writes for one keyframe: absolute path -> bytes.
 
     ``mvobj_mask/<frame>.npy`` and ``aux/<frame>.json`` always, the preview
-    ``aux/<frame>.png`` when ``export.previews`` is on.
+    ``aux/<frame>.png`` when ``export.previews`` is on, the ignore mask
+    ``mvobj_ignore/<frame>.npy`` (pixels of undecided instances) when
+    ``export.ignore_mask`` is on.
     """
     cfg = ctx.config
     out = Path(ctx.out_dir)
@@ -71,6 +75,9 @@ def frame_files(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> dict
         outputs.mask_path(out, sequence, frame_id): outputs.mask_bytes(decision.result.mask, cfg.data.target_size),
         outputs.aux_json_path(out, sequence, frame_id): outputs.aux_bytes(doc),
     }
+    if cfg.export.ignore_mask:
+        ignore = undecided_pixels(decision.result, inputs[("instances", frame_id)])
+        files[outputs.ignore_path(out, sequence, frame_id)] = outputs.ignore_bytes(ignore, cfg.data.target_size)
     if cfg.export.previews:
         image = preview(ctx, sequence, frame_id, decision, inputs)
         files[outputs.preview_path(out, sequence, frame_id)] = outputs.preview_bytes(image, frame_id)

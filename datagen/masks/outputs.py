@@ -2,6 +2,7 @@
 
 ```
 OUT/sequences/<seq>/mvobj_mask/<frame:06d>.npy   (H, W) bool aux mask, target size
+OUT/sequences/<seq>/mvobj_ignore/<frame:06d>.npy (H, W) bool undecided pixels (export.ignore_mask)
 OUT/sequences/<seq>/index_mask.json              {"168": true, ...}, one key per frame processed
 OUT/sequences/<seq>/aux/<frame:06d>.json         every instance and its decision
 OUT/sequences/<seq>/aux/<frame:06d>.png          preview grid
@@ -35,7 +36,7 @@ from typing import Any, Mapping, Optional, Union
 import cv2
 import numpy as np
 
-from datagen.stages.types import InstanceRecord, MatchResult
+from datagen.stages.types import InstanceRecord, MatchResult, TrackMatch
 from monorec.files import write_bytes_atomic
 
 LAYOUT_VERSION = 1
@@ -155,15 +156,40 @@ def write_mask(
 
 
 def mask_bytes(mask: np.ndarray, target_hw: Optional[tuple[int, int]] = None) -> bytes:
-    """The ``.npy`` bytes of an aux mask.
+    """The ``.npy`` bytes of an aux mask (``OUT/sequences/<seq>/mvobj_mask/<frame:06d>.npy``).
 
     Args:
-        out: the output root; the file is ``OUT/sequences/<seq>/mvobj_mask/<frame:06d>.npy``.
-        sequence: the sequence name.
-        frame_id: the frame id.
         mask: (H, W) bool (or 0/1 integers), the union of accepted instances.
         target_hw: when given, the mask must have this shape.
     """
+    return _bool_map_bytes(mask, target_hw)
+
+
+def write_ignore(
+    out: PathLike, sequence: str, frame_id: int, ignore: np.ndarray, target_hw: Optional[tuple[int, int]] = None
+) -> Path:
+    """Write the ignore mask of a frame (``mvobj_ignore``) as an (H, W) bool ``.npy`` (see :func:`ignore_bytes`)."""
+    return write_bytes_atomic(ignore_path(out, sequence, frame_id), ignore_bytes(ignore, target_hw))
+
+
+def ignore_bytes(ignore: np.ndarray, target_hw: Optional[tuple[int, int]] = None) -> bytes:
+    """The ``.npy`` bytes of an ignore mask (``OUT/sequences/<seq>/mvobj_ignore/<frame:06d>.npy``).
+
+    Args:
+        ignore: (H, W) bool, the pixels of the frame's undecided instances that
+            are not in its aux mask (:func:`datagen.stages.matching.undecided_pixels`).
+        target_hw: when given, the mask must have this shape.
+    """
+    return _bool_map_bytes(ignore, target_hw)
+
+
+def read_ignore(out: PathLike, sequence: str, frame_id: int) -> np.ndarray:
+    """(H, W) bool ignore mask of a frame."""
+    return load_mask_file(ignore_path(out, sequence, frame_id))
+
+
+def _bool_map_bytes(mask: np.ndarray, target_hw: Optional[tuple[int, int]]) -> bytes:
+    """``np.save`` bytes of an (H, W) bool map; 0/1 integers are accepted."""
     mask = np.asarray(mask)
     if mask.ndim != 2:
         raise ValueError(f"mask must be (H, W), got shape {mask.shape}")
@@ -292,7 +318,7 @@ def _record(r: InstanceRecord) -> dict:
     def match(m, ratio):
         return None if m is None else {"id": int(m[0]), "iou": float(m[1]), "moving_ratio": ratio}
 
-    return {
+    doc = {
         "id": r.id,
         "class": r.cls,
         "score": r.score,
@@ -305,6 +331,9 @@ def _record(r: InstanceRecord) -> dict:
         "mean_ratio": r.mean_ratio,
         "decision": r.decision,
     }
+    if r.track is not None:  # only with match.track_frames > 1: today's files are unchanged
+        doc["track"] = [{"frame": m.frame, "id": m.id, "iou": m.iou, "moving_ratio": m.moving_ratio} for m in r.track]
+    return doc
 
 
 def write_aux(
@@ -356,6 +385,9 @@ def records_from_aux(doc: Mapping[str, Any]) -> tuple[InstanceRecord, ...]:
             moving_pixels=r["moving_pixels"],
             match_prev_ratio=None if r["match_prev"] is None else r["match_prev"]["moving_ratio"],
             match_next_ratio=None if r["match_next"] is None else r["match_next"]["moving_ratio"],
+            track=None
+            if "track" not in r
+            else tuple(TrackMatch(m["frame"], m["id"], m["iou"], m["moving_ratio"]) for m in r["track"]),
         )
         for r in doc["instances"]
     )

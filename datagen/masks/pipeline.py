@@ -8,17 +8,25 @@ pure stage function of :mod:`datagen.stages`:
 |---|---|---|---|
 | instances | frame | keyframe image (or instance PNG) | :class:`Instances` |
 | depth | frame | keyframe, temporal frames, stereo frame | :class:`DepthMaps` |
-| moving | frame | images, depth of t (and t': occlusion), instances (and t': silhouette) | :class:`MovingEvidence` |
-| match | frame | instances and moving of t-1, t, t+1 | :class:`FrameDecision` |
-| export | frame | match of t (previews: instances/depth/moving of t) | mvobj_mask/<t>.npy, aux/<t>.json, .png |
+| moving | frame | images (*), depth of t (**), instances (***) | :class:`MovingEvidence` |
+| match | frame | instances and moving of t-1, t, t+1 (t-k .. t+k) | :class:`FrameDecision` |
+| export | frame | match of t (****) | mvobj_mask/<t>.npy, aux/<t>.json, .png (mvobj_ignore/<t>.npy) |
 | index | sequence | export of every frame | index_mask.json |
+
+(*) also t-k .. t+k for ``moving.far_frames`` (:mod:`datagen.masks.far_frames`);
+(**) and of t' for ``moving.occlusion``; (***) of t, and of t' too for
+``moving.silhouette``; (****) with the instances of t for ``export.ignore_mask``,
+and instances, depth, moving of t for previews. k of the match is
+``match.track_frames``.
 
 The two output stages are :mod:`datagen.masks.export`.
 
 **Neighbours**: the temporal frames of t are ``reader.temporal_ids`` (t-1 and
 t+1 for ``data.frame_count: 2``, offsets times ``data.dilation``) that exist.
 One is enough; a frame with none is skipped before the run, with the reason
-(:func:`plan_frames`). Matching uses t -/+ ``data.dilation`` where present.
+(:func:`plan_frames`). Matching uses t -/+ ``data.dilation`` where present
+(to t -/+ k times it for ``match.track_frames: k``, frames outside
+``--frames`` included).
 Neighbour inputs are optional: where a neighbour's stage failed, the frame
 is matched (or its occlusion checked) without it, as at a sequence end, and
 that result is not cached (``StageInput.optional``), so the next run redoes
@@ -49,6 +57,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 from datagen.config import PipelineConfig
 from datagen.masks.export import EXPORT_STAGE, INDEX_STAGE, backends, compute_export, compute_index, thresholds
+from datagen.masks.far_frames import far_files, far_ids, read_far_views
 from datagen.masks.stage_results import (
     load_decision,
     load_depth,
@@ -63,7 +72,7 @@ from datagen.masks.stage_results import (
 )
 from datagen.masks.summary import FrameProblem
 from datagen.run_resources import sequence_reader
-from datagen.stages.matching import match_instances
+from datagen.stages.matching import decide_keyframe
 from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence
 from datagen.threads import run_threads
 from monorec.frames import frame_offsets
@@ -71,8 +80,6 @@ from workflows.stage import SEQUENCE_SCOPE, StageInput, StageSpec
 
 __all__ = ["STAGES", "backends", "mask_specs", "plan_frames", "thresholds"]
 STAGES = ("instances", "depth", "moving", "match", EXPORT_STAGE, INDEX_STAGE)
-MATCH_OFFSETS = (-1, 0, 1)  # t-1, t, t+1 (times the dilation)
-MATCH_NEIGHBOURS = tuple(o for o in MATCH_OFFSETS if o != 0)  # optional: sequence ends, failed neighbours
 NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of temporal frames
 STAGE_VERSION = "1"
 # 2: the classical backend computes its sweep with OpenCV (datagen/stages/plane_sweep.py): other depths than 1.
@@ -124,13 +131,20 @@ def plan_frames(
     return frames, skipped
 
 
+def match_neighbours(config: PipelineConfig) -> tuple[int, ...]:
+    """The match stage's neighbour offsets (times the dilation): t-1, t+1, or t-k .. t+k for ``match.track_frames``."""
+    return tuple(sorted(s * o for o in range(1, config.match.track_frames + 1) for s in (-1, 1)))
+
+
 def frames_used(reader: Any, frames: Sequence[int], config: PipelineConfig) -> list[int]:
     """Every frame the run reads for ``frames``: themselves, temporal frames and match neighbours."""
     used = set(frames)
     available = set(reader.frame_ids)
     for f in frames:
         used.update(neighbour_ids(reader, f, config))
-        used.update(f + o * config.data.dilation for o in MATCH_OFFSETS if f + o * config.data.dilation in available)
+        used.update(far_ids(reader, f, config))
+        used.update(f + o * config.data.dilation for o in match_neighbours(config))
+    used &= available
     return sorted(used)
 
 
@@ -171,6 +185,11 @@ def view_files(ctx: Any, sequence: str, frame_id: int) -> list[Path]:
     if reader.is_stereo:
         files.append(reader.image_path(frame_id, right=True))
     return [*files, *reader.source.metadata_files]
+
+
+def moving_files(ctx: Any, sequence: str, frame_id: int) -> list[Path]:
+    """The files the moving stage reads: :func:`view_files` and, for ``moving.far_frames``, the far images."""
+    return [*view_files(ctx, sequence, frame_id), *far_files(ctx, sequence, frame_id)]
 
 
 def instance_files(ctx: Any, sequence: str, frame_id: int) -> list[Path]:
@@ -266,37 +285,33 @@ def compute_moving(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> M
     from datagen.stages.moving import moving_evidence
 
     cfg = ctx.config
-    views = read_views(sequence_reader(ctx, sequence), frame_id, cfg)
+    reader = sequence_reader(ctx, sequence)
+    views = read_views(reader, frame_id, cfg)
     neighbours = {f: inputs[("depth", f)] for s, f in inputs if s == "depth" and f != frame_id}
     instances = inputs[("instances", frame_id)] if ("instances", frame_id) in inputs else None
     others = {f: inputs[("instances", f)] for s, f in inputs if s == "instances" and f != frame_id}
+    far = read_far_views(reader, frame_id, cfg) if cfg.moving.far_frames else None
     return moving_evidence(
-        views, inputs[("depth", frame_id)], perceptual_model(ctx), cfg.moving, neighbours, instances, others
+        views,
+        inputs[("depth", frame_id)],
+        perceptual_model(ctx),
+        cfg.moving,
+        neighbours,
+        instances,
+        others,
+        far,
+        tuple(cfg.cost_volume.inv_depth_min_max),
     )
 
 
 def compute_match(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> FrameDecision:
-    """Match the keyframe's instances with t-1 and t+1 and decide each one."""
-    cfg = ctx.config
-    step = cfg.data.dilation
-
-    def frame(f: int):
-        if ("instances", f) not in inputs or ("moving", f) not in inputs:
-            return None  # a sequence end, or a neighbour whose stage failed
-        ev = inputs[("moving", f)]
-        return inputs[("instances", f)], ev.moving, ev.evidence
-
-    previous, following = frame_id - step, frame_id + step
-    before, after = frame(previous), frame(following)
-    result = match_instances(
-        *frame(frame_id),
-        previous=before,
-        following=after,
-        iou_threshold=cfg.match.iou_threshold,
-        moving_ratio_threshold=cfg.match.moving_ratio_threshold,
-        min_evidence_pixels=cfg.moving.min_evidence_pixels,
-    )
-    return FrameDecision(result, previous if before is not None else None, following if after is not None else None)
+    """Match the keyframe's instances with t-1 and t+1 (and their track to t-k, t+k) and decide each one."""
+    frames = {
+        f: (inputs[("instances", f)], ev)
+        for (s, f), ev in inputs.items()
+        if s == "moving" and ("instances", f) in inputs
+    }
+    return decide_keyframe(frames, frame_id, ctx.config.data.dilation, ctx.config.moving, ctx.config.match)
 
 
 # ------------------------------------------------------------------- specs
@@ -307,21 +322,27 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
 
     The moving stage consumes the depth of the temporal frames only when
     ``moving.occlusion`` needs it, and their instances only for
-    ``moving.silhouette``; export consumes instances, depth and moving only
-    when it writes previews. Index consumes the export of every frame; a
+    ``moving.silhouette`` (its own instances for instance pooling and
+    ``moving.far_frames``); match consumes instances and moving of t-k .. t+k
+    for ``match.track_frames: k``; export consumes instances, depth and
+    moving only when it writes previews (instances alone for
+    ``export.ignore_mask``). Index consumes the export of every frame; a
     frame whose export failed is left out of ``index_mask.json``.
     """
     offsets = tuple(frame_offsets(config.data.frame_count))
     moving_inputs = [StageInput("depth")]
     if config.moving.occlusion != "none":
         moving_inputs.append(StageInput("depth", offsets, optional=True))
-    if config.moving.pooling == "instance":
+    if config.moving.pooling == "instance" or config.moving.far_frames:
         moving_inputs.append(StageInput("instances"))
     if config.moving.silhouette:
         moving_inputs.append(StageInput("instances", offsets, optional=True))
+    neighbours = match_neighbours(config)  # optional: sequence ends, failed neighbours
     export_inputs = [StageInput("match")]
     if config.export.previews:
         export_inputs += [StageInput(s) for s in ("instances", "depth", "moving")]
+    elif config.export.ignore_mask:
+        export_inputs.append(StageInput("instances"))
     return [
         StageSpec(
             "instances",
@@ -346,22 +367,22 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
         StageSpec(
             "moving",
             tuple(moving_inputs),
-            ("data", "perceptual", "moving", "runtime.seed", "workflow.threads"),
+            ("data", "perceptual", "moving", "cost_volume.inv_depth_min_max", "runtime.seed", "workflow.threads"),
             compute_moving,
             save_moving,
             load_moving,
             version=STAGE_VERSION,
-            source_files=view_files,
+            source_files=moving_files,
         ),
         StageSpec(
             "match",
             (
                 StageInput("instances"),
                 StageInput("moving"),
-                StageInput("instances", MATCH_NEIGHBOURS, optional=True),
-                StageInput("moving", MATCH_NEIGHBOURS, optional=True),
+                StageInput("instances", neighbours, optional=True),
+                StageInput("moving", neighbours, optional=True),
             ),
-            ("match", "moving.min_evidence_pixels"),
+            ("match", "moving.min_evidence_pixels", "moving.ratio_over"),
             compute_match,
             save_decision,
             load_decision,

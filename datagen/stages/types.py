@@ -8,6 +8,7 @@ maps, never by silent zeros.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Optional
 
 import numpy as np
@@ -40,6 +41,23 @@ class Instances:
 
     def __len__(self) -> int:
         return len(self.classes)
+
+    @cached_property
+    def boxes(self) -> np.ndarray:
+        """(N, 4) int64 bounding boxes ``(y0, y1, x0, x1)`` of the masks (end exclusive; empty mask: zeros)."""
+        rows, cols = self.masks.any(axis=2), self.masks.any(axis=1)
+        out = np.zeros((len(self), 4), np.int64)
+        for i, (r, c) in enumerate(zip(rows, cols)):
+            if r.any():
+                ys, xs = np.flatnonzero(r), np.flatnonzero(c)
+                out[i] = (ys[0], ys[-1] + 1, xs[0], xs[-1] + 1)
+        return out
+
+    def crop(self, index: int) -> tuple[tuple[slice, slice], np.ndarray]:
+        """The bounding box of mask ``index`` as slices, and the mask cropped to it."""
+        y0, y1, x0, x1 = self.boxes[index]
+        window = (slice(y0, y1), slice(x0, x1))
+        return window, self.masks[index][window]
 
     @staticmethod
     def empty(height: int, width: int) -> "Instances":
@@ -90,6 +108,23 @@ class MovingEvidence:
 
 
 @dataclass(frozen=True)
+class TrackMatch:
+    """A linked match of an instance beyond t-1 / t+1 (``match.track_frames``).
+
+    Attributes:
+        frame: the frame id of the match (None when the runner did not say).
+        id: the matched instance's id in that frame.
+        iou: the IoU of the link into that frame (with the match one frame nearer t).
+        moving_ratio: that instance's own moving ratio, None when it has none.
+    """
+
+    frame: Optional[int]
+    id: int
+    iou: float
+    moving_ratio: Optional[float]
+
+
+@dataclass(frozen=True)
 class InstanceRecord:
     """The decision on one instance of frame t (what aux/<frame>.json lists).
 
@@ -99,8 +134,9 @@ class InstanceRecord:
         score: detection score.
         pixels: instance pixels.
         evidence_pixels: pixels with valid evidence.
-        moving_ratio: moving pixels / evidence pixels, None when the instance has too
-            few evidence pixels (left to its matches).
+        moving_ratio: moving pixels over evidence pixels (or over all its pixels,
+            ``moving.ratio_over: mask``), None when the instance has too few
+            evidence pixels (left to its matches).
         match_prev, match_next: ``(id, IoU)`` of the matched instance in t-1 / t+1, or None.
         mean_ratio: mean moving ratio over the instance and its matches, None when
             none of them has enough evidence.
@@ -108,6 +144,9 @@ class InstanceRecord:
         moving_pixels: moving pixels among the evidence pixels.
         match_prev_ratio, match_next_ratio: the moving ratio of the matched
             instance in t-1 / t+1 (None when unmatched or without a ratio).
+        track: the linked matches beyond t-1 / t+1 (t-2, t-3, ... then t+2,
+            t+3, ...) whose ratios ``mean_ratio`` also averages; None when
+            the decision was not pooled over a track (``match.track_frames: 1``).
     """
 
     id: int
@@ -123,6 +162,7 @@ class InstanceRecord:
     moving_pixels: int = 0
     match_prev_ratio: Optional[float] = None
     match_next_ratio: Optional[float] = None
+    track: Optional[tuple[TrackMatch, ...]] = None
 
 
 @dataclass(frozen=True)

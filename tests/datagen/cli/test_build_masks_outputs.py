@@ -65,6 +65,28 @@ def test_config_a_then_b_then_a_gives_a_bytes_and_a_summary(small_synth, small_m
     assert rerun == {("export", f) for f in range(5)} | {("index", None)}  # cached, but OUT held B's
 
 
+def test_ignore_masks_are_recorded_and_removed_with_the_option(small_synth, small_masks, tmp_path):
+    out = _copy_run(small_masks, tmp_path)
+    # A high evidence minimum leaves instances undecided at this size, so the ignore masks are not all empty.
+    on = ["--set", "export.ignore_mask=true", "--set", "moving.min_evidence_pixels=60"]
+    assert build(small_synth, out, *on) == 0
+    ignore = {f"sequences/{SEQ}/mvobj_ignore/{f:06d}.npy" for f in range(5)}
+    record = json.loads((out / "record.json").read_text())["files"]
+    assert ignore <= set(record) and all((out / name).is_file() for name in ignore)
+    assert {(record[n]["stage"], record[n]["frame"]) for n in ignore} == {("export", f) for f in range(5)}
+    assert any(np.load(out / name).any() for name in ignore)
+    fresh = tmp_path / "fresh"
+    assert build(small_synth, fresh, *on) == 0
+    assert _masks(out) == _masks(fresh)  # the same bytes as a clean run with the option on
+    # off again (the evidence minimum stays): the ignore masks leave OUT and its record
+    assert build(small_synth, out, *on[2:]) == 0
+    record = json.loads((out / "record.json").read_text())["files"]
+    assert not ignore & set(record) and not any((out / name).exists() for name in ignore)
+    clean = tmp_path / "clean"
+    assert build(small_synth, clean, *on[2:]) == 0
+    assert _masks(out) == _masks(clean)
+
+
 def test_truncated_and_deleted_outputs_are_rewritten(small_synth, small_masks, tmp_path, capsys):
     out = _copy_run(small_masks, tmp_path)
     seq = out / "sequences" / SEQ
