@@ -60,7 +60,9 @@ def time_command(
 ) -> CommandRun:
     """Run ``datagen build-masks`` once on a fresh ``out``; raises if it fails."""
     shutil.rmtree(out, ignore_errors=True)
-    argv = [*datagen_command(code_dir), "build-masks", "--config", str(CONFIG), "--dataset", str(dataset)]
+    # Each checkout with its own configs/classical.yaml: an older one may not know today's keys.
+    config = Path(code_dir) / "configs" / "classical.yaml"
+    argv = [*datagen_command(code_dir), "build-masks", "--config", str(config), "--dataset", str(dataset)]
     argv += ["--sequences", SEQUENCE, "--out", str(out), "--workers", str(workers), "--device", "cpu"]
     argv += ["--set", f"data.target_size=[{size[0]},{size[1]}]", "--frames", f"0:{frames - 1}"]
     env = {**os.environ, "PYTHONPATH": str(code_dir)}

@@ -287,15 +287,15 @@ def measure_command(
     before = parallel_ceiling()
     depth_alone, depth_ratio = command_timing.depth_ceiling(dataset, size, root / "ceiling-out")
     best: dict = {}
-    reference: Optional[dict] = None
+    reference: dict[str, dict] = {}  # per code: each code's own config and masks
     for _ in range(repeats):
         for code, code_dir in codes.items():  # interleaved: drift of the machine's load hits both alike
             for workers in (1, 2):
                 out = root / f"cmd-{code}-{workers}w"
                 run = command_timing.time_command(code, code_dir, dataset, out, workers, size, frames)
                 got = command_timing.output_bytes(out)
-                reference = reference or got
-                if got != reference:
+                reference.setdefault(code, got)
+                if got != reference[code]:
                     raise RuntimeError(f"{code} --workers {workers}: outputs differ from the first run's")
                 key = (code, workers)
                 if key not in best or run.wall_s < best[key].wall_s:
