@@ -35,6 +35,7 @@ from datagen.readers import open_sequences
 from datagen.readers.names import check_sequence_name
 from datagen.report.html_page import finish_run
 from datagen.run_resources import run_context
+from monorec.cli.common import parse_frames
 from monorec.config import config_hash
 from workflows import RunPlan, run_stages
 from workflows.cli_options import add_cluster_options, cluster_from_args, run_options_from_args
@@ -76,18 +77,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_cluster_options(p)
     p.set_defaults(func=run)
-
-
-def parse_frames(text: str) -> tuple[int, int]:
-    """``"168:170"`` -> (168, 170)."""
-    first, sep, last = text.partition(":")
-    try:
-        a, b = int(first), int(last)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected FIRST:LAST frame ids such as 168:170, got {text!r}") from None
-    if not sep or a < 0 or b < a:
-        raise argparse.ArgumentTypeError(f"expected FIRST:LAST with 0 <= FIRST <= LAST, got {text!r}")
-    return a, b
 
 
 def resolve_device(requested: str) -> str:

@@ -5,19 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from monorec.cli.common import parse_frames
 from monorec.pointcloud import OFFICIAL_MAX_DEPTH, OFFICIAL_MIN_DEPTH, OFFICIAL_ROI, CloudOptions
-
-
-def parse_frames(text: str) -> tuple[int, int]:
-    """``"168:170"`` -> (168, 170): both ends included."""
-    first, sep, last = text.partition(":")
-    try:
-        a, b = int(first), int(last)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected FIRST:LAST frame ids such as 168:170, got {text!r}") from None
-    if not sep or a < 0 or b < a:
-        raise argparse.ArgumentTypeError(f"expected FIRST:LAST with 0 <= FIRST <= LAST, got {text!r}")
-    return a, b
 
 
 def add_cloud_options(parser: argparse.ArgumentParser) -> None:

@@ -84,3 +84,15 @@ def run_guarded(func, args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def parse_frames(text: str) -> tuple[int, int]:
+    """``"168:170"`` -> (168, 170): both ends included."""
+    first, sep, last = text.partition(":")
+    try:
+        a, b = int(first), int(last)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected FIRST:LAST frame ids such as 168:170, got {text!r}") from None
+    if not sep or a < 0 or b < a:
+        raise argparse.ArgumentTypeError(f"expected FIRST:LAST with 0 <= FIRST <= LAST, got {text!r}")
+    return a, b
