@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from mask_rule import parse_seeds  # the same seed lists as the mask figures (run from benchmarks/)
 
 REPO = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
@@ -33,15 +34,6 @@ CONFIG = REPO / "configs" / "classical.yaml"
 SIZE = (256, 512)
 MAX_DEPTH = 80.0
 ABS_REL_SLACK, COVERAGE_SLACK = 0.005, 0.02  # issue 12
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"20-22,25"`` -> [20, 21, 22, 25]."""
-    seeds: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        seeds += list(range(int(lo), int(hi or lo) + 1))
-    return seeds
 
 
 def frames_of(root: Path, sequence: str, overrides: list[str], only: list[int] | None = None):
