@@ -19,8 +19,32 @@ BASELINE = 0.5
 BACK_Z, OBJECT_Z = 12.0, 5.0
 
 
-def _uint8(image: torch.Tensor) -> np.ndarray:
+def uint8_image(image: torch.Tensor) -> np.ndarray:
+    """A rendered (3, H, W) image in [-0.5, 0.5] as (H, W, 3) uint8 RGB."""
     return np.clip(np.rint((image.permute(1, 2, 0).numpy() + 0.5) * 255), 0, 255).astype(np.uint8)
+
+
+def stereo_views(images: dict, poses: dict, k: torch.Tensor) -> KeyframeViews:
+    """Keyframe 1 with temporal frames 0 and 2 and the right camera, from views named key, prev, next, stereo.
+
+    Args:
+        images: name -> (H, W, 3) uint8 RGB.
+        poses: name -> (4, 4) camera-to-world tensor.
+        k: (4, 4) intrinsics (pixels).
+    """
+    s = np.eye(4, dtype=np.float32)
+    s[0, 3] = BASELINE
+    return KeyframeViews(
+        frame_id=1,
+        keyframe=images["key"],
+        pose=poses["key"].numpy(),
+        intrinsics=k.numpy(),
+        stereo=images["stereo"],
+        stereo_transform=s,
+        frame_ids=(0, 2),
+        frames=(images["prev"], images["next"]),
+        frame_poses=(poses["prev"].numpy(), poses["next"].numpy()),
+    )
 
 
 def scene(object_shift: float = 0.0, every_depth: bool = False):
@@ -41,21 +65,9 @@ def scene(object_shift: float = 0.0, every_depth: bool = False):
     images, depths = {}, {}
     for name, p in poses.items():
         img, d = render([wall(), box(shifts[name])], k, p, H, W)
-        images[name] = _uint8(img)
+        images[name] = uint8_image(img)
         depths[name] = d[0].numpy()
-    s = np.eye(4, dtype=np.float32)
-    s[0, 3] = BASELINE
-    views = KeyframeViews(
-        frame_id=1,
-        keyframe=images["key"],
-        pose=poses["key"].numpy(),
-        intrinsics=k.numpy(),
-        stereo=images["stereo"],
-        stereo_transform=s,
-        frame_ids=(0, 2),
-        frames=(images["prev"], images["next"]),
-        frame_poses=(poses["prev"].numpy(), poses["next"].numpy()),
-    )
+    views = stereo_views(images, poses, k)
     if every_depth:
         # Depth of each view by frame id (1 the keyframe, 0 and 2 the temporal frames).
         return views, {1: depths["key"], 0: depths["prev"], 2: depths["next"]}

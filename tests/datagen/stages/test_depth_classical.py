@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers.mask_scenes import BACK_Z, BASELINE, FOCAL, OBJECT_Z, H, W, scene
+from helpers.mask_scenes import BACK_Z, BASELINE, FOCAL, OBJECT_Z, H, W, scene, stereo_views, uint8_image
 
 from datagen.config import load_pipeline_config
 from datagen.stages.depth_classical import classical_depth, sgbm_depth, sgbm_disparity_range, temporal_depth
@@ -53,23 +53,8 @@ def _wall(z: float) -> KeyframeViews:
 
     k = intrinsics(H, W, FOCAL)
     poses = {"prev": pose(x=-0.2, z=-1.0), "key": pose(), "next": pose(x=0.2, z=1.0), "stereo": pose(x=BASELINE)}
-    images = {}
-    for name, p in poses.items():
-        img, _ = render([Plane(z, seed=5)], k, p, H, W)
-        images[name] = np.clip(np.rint((img.permute(1, 2, 0).numpy() + 0.5) * 255), 0, 255).astype(np.uint8)
-    s = np.eye(4, dtype=np.float32)
-    s[0, 3] = BASELINE
-    return KeyframeViews(
-        frame_id=1,
-        keyframe=images["key"],
-        pose=poses["key"].numpy(),
-        intrinsics=k.numpy(),
-        stereo=images["stereo"],
-        stereo_transform=s,
-        frame_ids=(0, 2),
-        frames=(images["prev"], images["next"]),
-        frame_poses=(poses["prev"].numpy(), poses["next"].numpy()),
-    )
+    images = {name: uint8_image(render([Plane(z, seed=5)], k, p, H, W)[0]) for name, p in poses.items()}
+    return stereo_views(images, poses, k)
 
 
 def test_temporal_depth_of_static_scene(cfg):

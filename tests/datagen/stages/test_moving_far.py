@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers.mask_scenes import _uint8
+from helpers.mask_scenes import uint8_image
 from helpers.monorec_scenes import Plane, intrinsics, pose, render
 
 from datagen.config import load_pipeline_config
@@ -31,7 +31,7 @@ def far_scene(box_speed: float):
     images, depths = {}, {}
     for f in range(-K, K + 1):
         img, d = render(planes(f), k, pose(z=float(f)), H, W)
-        images[f], depths[f] = _uint8(img), d[0].numpy()
+        images[f], depths[f] = uint8_image(img), d[0].numpy()
     right, _ = render(planes(0), k, pose(x=BASELINE), H, W)
     s = np.eye(4, dtype=np.float32)
     s[0, 3] = BASELINE
@@ -40,7 +40,7 @@ def far_scene(box_speed: float):
         keyframe=images[0],
         pose=pose().numpy(),
         intrinsics=k.numpy(),
-        stereo=_uint8(right),
+        stereo=uint8_image(right),
         stereo_transform=s,
         frame_ids=(-1, 1),
         frames=(images[-1], images[1]),
