@@ -99,24 +99,29 @@ def line_of_sight_car(ctx: LayoutContext) -> ob.Movable:
     return with_centre_z(car, rear + length(car) / 2.0)
 
 
-def near_oncoming_car(ctx: LayoutContext, plain: bool) -> ob.Movable:
-    """An oncoming car whose front passes the camera within the window (never a van)."""
-    rng, params = ctx.rng, ctx.params
-    speed = rng.uniform(*params.near_oncoming_speed)
-    t_pass = rng.uniform(*params.near_oncoming_pass_frame)
-    roles = (HARD_NEAR_MOVING,) + ((HARD_PLAIN_MOVING,) if plain else ())
-    car = draw_car(
+def _oncoming_car(ctx: LayoutContext, speed: float, plain: bool, roles: tuple, van_ok: bool = True) -> ob.Movable:
+    """A car in the oncoming lane (jittered across it) driving towards the camera at ``speed`` m/frame."""
+    return draw_car(
         ctx,
-        x=ctx.street.oncoming_x + rng.uniform(-_LANE_JITTER_M, _LANE_JITTER_M),
+        x=ctx.street.oncoming_x + ctx.rng.uniform(-_LANE_JITTER_M, _LANE_JITTER_M),
         z=0.0,
         vx=0.0,
         vz=-speed,
         yaw=math.pi,
         motion=MOTION_ONCOMING,
         plain=plain,
-        van_ok=False,
+        van_ok=van_ok,
         roles=roles,
     )
+
+
+def near_oncoming_car(ctx: LayoutContext, plain: bool) -> ob.Movable:
+    """An oncoming car whose front passes the camera within the window (never a van)."""
+    rng, params = ctx.rng, ctx.params
+    speed = rng.uniform(*params.near_oncoming_speed)
+    t_pass = rng.uniform(*params.near_oncoming_pass_frame)
+    roles = (HARD_NEAR_MOVING,) + ((HARD_PLAIN_MOVING,) if plain else ())
+    car = _oncoming_car(ctx, speed, plain, roles, van_ok=False)
     front = ctx.camera.z_at(t_pass) + speed * t_pass
     return with_centre_z(car, front + length(car) / 2.0)
 
@@ -126,17 +131,7 @@ def slow_oncoming_car(ctx: LayoutContext, plain: bool) -> ob.Movable:
     rng, params = ctx.rng, ctx.params
     speed = rng.uniform(*params.slow_oncoming_speed)
     roles = (HARD_SLOW_ONCOMING,) + ((HARD_PLAIN_MOVING,) if plain else ())
-    car = draw_car(
-        ctx,
-        x=ctx.street.oncoming_x + rng.uniform(-_LANE_JITTER_M, _LANE_JITTER_M),
-        z=0.0,
-        vx=0.0,
-        vz=-speed,
-        yaw=math.pi,
-        motion=MOTION_ONCOMING,
-        plain=plain,
-        roles=roles,
-    )
+    car = _oncoming_car(ctx, speed, plain, roles)
     front = ctx.camera.z[0] + rng.uniform(*params.slow_oncoming_start_m)
     return with_centre_z(car, front + length(car) / 2.0)
 
