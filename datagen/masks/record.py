@@ -84,7 +84,7 @@ def write_files(out: PathLike, files: Mapping[Path, bytes]) -> dict[str, dict]:
     written: list[Path] = []
     try:
         for path, data in files.items():
-            write_named(path, data)
+            write_bytes_atomic(path, data)
             written.append(Path(path))
             entries[relative_name(out, path)] = file_entry(data)
     except OSError:
@@ -92,11 +92,6 @@ def write_files(out: PathLike, files: Mapping[Path, bytes]) -> dict[str, dict]:
             path.unlink(missing_ok=True)
         raise
     return entries
-
-
-def write_named(path: PathLike, data: bytes) -> Path:
-    """:func:`monorec.files.write_bytes_atomic` (an OSError names the file)."""
-    return write_bytes_atomic(path, data)
 
 
 class OutputRecord:
@@ -144,7 +139,7 @@ class OutputRecord:
             "config_hash": self.config_hash,
             "files": self.files,
         }
-        return write_named(record_path(self.out), canonical_json(doc).encode())
+        return write_bytes_atomic(record_path(self.out), canonical_json(doc).encode())
 
     def owned(self, stage: str, sequence: Optional[str], frame: Optional[int]) -> list[str]:
         """Names of the files the task ``(stage, sequence, frame)`` wrote, per the record."""
