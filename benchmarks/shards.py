@@ -64,6 +64,7 @@ from datagen.shards.writer import write_shard
 from monorec import data as contract
 from monorec.data import ShardDataset, to_network
 from monorec.frames import frame_offsets
+from monorec.shard_loader import ShardLoader
 from workflows import ClusterOptions
 
 SOURCE_HW = (370, 1226)  # KITTI 07
@@ -200,7 +201,22 @@ class FolderDataset(Dataset):
 # ---------------------------------------------------------------- measuring
 
 
-def _loader(dataset: Dataset, seed: int) -> DataLoader:
+class ViaShardLoader:
+    """A dataset the table reads through :class:`monorec.shard_loader.ShardLoader` instead of a DataLoader."""
+
+    def __init__(self, inner: ShardDataset, convert: bool = True):
+        self.inner, self.convert = inner, convert
+
+
+def _loader(dataset, seed: int):
+    if isinstance(dataset, ViaShardLoader):
+        return ShardLoader(
+            dataset.inner,
+            batch_size=BATCH,
+            shuffle=True,
+            num_workers=WORKERS,
+            generator=torch.Generator().manual_seed(seed),
+        )
     return DataLoader(
         dataset,
         batch_size=BATCH,
@@ -213,9 +229,12 @@ def _loader(dataset: Dataset, seed: int) -> DataLoader:
 
 def _worker_cpu_s(loader: DataLoader) -> float:
     """CPU seconds (user + system) the loader's live worker processes have used so far (Linux /proc)."""
-    it = getattr(loader, "_iterator", None)
+    if isinstance(loader, ShardLoader):
+        procs = [proc for proc, _, _ in loader._workers]
+    else:
+        procs = getattr(getattr(loader, "_iterator", None), "_workers", [])
     total = 0.0
-    for proc in getattr(it, "_workers", []):
+    for proc in procs:
         try:
             fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
         except OSError:
@@ -224,14 +243,13 @@ def _worker_cpu_s(loader: DataLoader) -> float:
     return total
 
 
-def _epoch_rate(loader: DataLoader) -> tuple[float, float]:
+def _epoch_rate(loader, convert: bool) -> tuple[float, float]:
     """Samples/s of one epoch and CPU ms per sample (main process + workers).
 
     uint8 batches are turned into network input here (the trainer's work).
     """
     start, cpu, workers = time.perf_counter(), time.process_time(), _worker_cpu_s(loader)
     n = 0
-    convert = getattr(loader.dataset, "convert", True)
     for sample, _ in loader:
         if convert and sample["keyframe"].dtype == torch.uint8:
             sample = to_network(sample)
@@ -253,7 +271,7 @@ def loader_rates(datasets: dict[str, Dataset], repeats: int, seed: int) -> tuple
     cpus: dict[str, list[float]] = {name: [] for name in loaders}
     for epoch in range(repeats + 1):
         for name, loader in loaders.items():
-            rate, cpu = _epoch_rate(loader)
+            rate, cpu = _epoch_rate(loader, getattr(datasets[name], "convert", True))
             if epoch:
                 rates[name].append(rate)
                 cpus[name].append(cpu)
@@ -557,8 +575,13 @@ def _run(args, work: Path) -> int:
         "ceiling, uint8 images, transfer only": SameSizeDataset(uint8[0], n, convert=False),
     }
     on_device = {f"uint8, {SHIPPED}, to_network left to the training device": Unconverted(uint8)}
+    via = {
+        f"ShardLoader: float, {SHIPPED}": ViaShardLoader(floats),
+        f"ShardLoader: uint8 + to_network, {SHIPPED}": ViaShardLoader(uint8),
+        f"ShardLoader: uint8, {SHIPPED}, to_network left to the training device": ViaShardLoader(uint8, False),
+    }
     rates, cpus = loader_rates(
-        {"folders (readers)": folder_ds, **shard_sets, **on_device, **ceilings}, args.repeats, args.seed
+        {"folders (readers)": folder_ds, **shard_sets, **on_device, **via, **ceilings}, args.repeats, args.seed
     )
     items = {"folders (readers)": item_ms(folder_ds, 1)}
     for name, ds in shard_sets.items():

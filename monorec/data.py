@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from monorec.batch_slots import leaf_at
 from monorec.frames import frame_offsets
 from monorec.network_input import (  # noqa: F401 - re-exported
     COLOR_JITTER,
@@ -33,6 +34,7 @@ from monorec.network_input import (  # noqa: F401 - re-exported
     to_network,
     uint8_to_float,
 )
+from monorec.shard_files import OpenShards, read_images, verify_sample_sha256
 from monorec.shard_format import (  # noqa: F401 - re-exported: the contract's names
     CHANNELS_FIRST,
     CHANNELS_LAST,
@@ -77,8 +79,6 @@ Sample = dict[str, Any]
 Target = Literal["sparse", "gt"]
 ImagesAs = Literal["float", "uint8"]
 MAX_DEFAULT_WORKERS = 4
-# Per-sample datasets read one sample at a time (one chunk each); the others are read whole when a shard opens.
-LARGE_DATASETS = (IMAGES, SPARSE_DEPTH, GT_DEPTH, MVOBJ_MASK, MVOBJ_IGNORE)
 TARGET_DATASET = {"sparse": SPARSE_DEPTH, "gt": GT_DEPTH}
 
 
@@ -232,9 +232,7 @@ class ShardDataset(Dataset):
                         check_shard_file(h, p, n, self.datasets)
                 except OSError as exc:
                     raise ShardError(f"cannot open the shard: {exc}", p) from None
-        self._pid: Optional[int] = None
-        self._open: dict[int, dict] = {}
-        self._inherited: list[dict] = []
+        self._files = OpenShards(self.shard_paths, self.shard_counts, self.datasets)
         self._jitter: Optional[SampleColorJitter] = None
 
     # -------------------------------------------------------------- selection
@@ -274,54 +272,31 @@ class ShardDataset(Dataset):
     def __len__(self) -> int:
         return len(self._index)
 
-    # ------------------------------------------------------------- file access
-
     def __getstate__(self) -> dict:
-        # h5py handles cannot be pickled (spawn) and must not travel anyway.
-        state = self.__dict__.copy()
-        state["_open"] = {}
-        state["_inherited"] = []
-        state["_pid"] = None
-        state["_jitter"] = None
-        return state
+        return {**self.__dict__, "_jitter": None}  # the open files drop their handles themselves
 
     def _shard(self, shard: int) -> dict:
-        """The open datasets of one shard in this process (opened on first use)."""
-        pid = os.getpid()
-        if self._pid != pid:
-            # NOTE: handles inherited through fork are parked, never used or
-            # closed here (HDF5 state is not fork-safe); this process opens its own.
-            self._inherited.append(self._open)
-            self._open = {}
-            self._pid = pid
-        entry = self._open.get(shard)
-        if entry is None:
-            path = self.shard_paths[shard]
-            try:
-                handle = h5py.File(path, "r")
-            except OSError as exc:
-                raise ShardError(f"cannot open the shard: {exc}", path) from None
-            check_shard_file(handle, path, self.shard_counts[shard], self.datasets)
-            entry = {"file": handle, "path": path, "small": {}}
-            try:
-                for name in self.datasets:
-                    if name in LARGE_DATASETS:
-                        entry[name] = handle[name]
-                    else:  # small per-sample arrays are read once (a few kB per shard)
-                        entry["small"][name] = handle[name][()]
-            except OSError as exc:
-                raise ShardError(f"cannot read the per-sample arrays ({exc}): the shard is damaged", path) from None
-            images = entry[IMAGES]
-            # Uncompressed, unfiltered, one sample per chunk: the chunk's bytes are the sample's images.
-            entry["raw_chunks"] = (
-                images.chunks == (1, *images.shape[1:]) and not images.compression and not images.fletcher32
-            )
-            self._open[shard] = entry
-        return entry
+        """The open datasets of one shard in this process (:class:`monorec.shard_files.OpenShards`)."""
+        return self._files.entry(shard)
 
     # ---------------------------------------------------------------- samples
 
     def __getitem__(self, item: int) -> tuple[Sample, torch.Tensor]:
+        images, sample, target = self._read(item)
+        if self.images == "float":
+            images = uint8_to_float(images)
+        for path, view in self.image_paths().items():
+            entry = sample[path[1]]
+            if len(path) == 2:
+                sample[path[1]] = images[view]
+            else:
+                entry[path[2]] = images[view]
+        if self.transform is not None:
+            sample, target = self.transform(sample, target)
+        return sample, target
+
+    def _read(self, item: int) -> tuple[torch.Tensor, Sample, torch.Tensor]:
+        """Sample ``item``: its (V, 3, H, W) uint8 images (jittered), the sample without images, the target."""
         if item < 0:
             item += len(self)
         if not 0 <= item < len(self):
@@ -330,12 +305,12 @@ class ShardDataset(Dataset):
         entry = self._shard(shard)
         small = entry["small"]
         try:
-            raw = self._read_images(entry, i)  # (V, 3, H, W) uint8; schema 1: (V, H, W, 3)
+            raw = read_images(entry, i, self.verify_crc)  # (V, 3, H, W) uint8; schema 1: (V, H, W, 3)
             depth = entry[self._target_name][i] if self._target_name in entry else None
             mask = entry[MVOBJ_MASK][i] if self.return_mvobj_mask else None
             ignore = entry[MVOBJ_IGNORE][i] if self.return_mvobj_ignore else None
             if self.verify_samples:
-                self._verify(entry, i, {IMAGES: raw, self._target_name: depth, MVOBJ_MASK: mask})
+                verify_sample_sha256(entry, i, {IMAGES: raw, self._target_name: depth, MVOBJ_MASK: mask}, self.datasets)
         except OSError as exc:
             raise ShardError(
                 f"sample {i} ({self._describe(small, i)}) cannot be read ({exc}): the shard is damaged; "
@@ -348,18 +323,16 @@ class ShardDataset(Dataset):
             images = images.permute(0, 3, 1, 2).contiguous()  # schema 1 -> (V, 3, H, W)
         if self.color_augmentation:
             images = self._augment(images)
-        if self.images == "float":
-            images = uint8_to_float(images)
         # Copies: the per-shard arrays are cached, a caller's in-place edit must not reach them.
         poses = torch.from_numpy(small[POSES][i].copy())
         intrinsics = torch.from_numpy(small[INTRINSICS][i].copy())
 
         key = self.views.index(KEYFRAME_VIEW)
-        sample: Sample = {
-            "keyframe": images[key],
+        sample: Sample = {  # the images (None here) are placed by the caller, as float or uint8
+            "keyframe": None,
             "keyframe_pose": poses[key],
             "keyframe_intrinsics": intrinsics,
-            "frames": [images[v] for v in self._frame_views],
+            "frames": [None for _ in self._frame_views],
             "poses": [poses[v] for v in self._frame_views],
             "intrinsics": [intrinsics for _ in self._frame_views],
             "sequence": torch.tensor([self._sequence_ids[int(small[SEQUENCE_INDEX][i])]], dtype=torch.int32),
@@ -367,7 +340,7 @@ class ShardDataset(Dataset):
         }
         if self.return_stereo:
             s = self.views.index(STEREO_VIEW)
-            sample["stereoframe"] = images[s]
+            sample["stereoframe"] = None
             sample["stereoframe_pose"] = poses[s]
             sample["stereoframe_intrinsics"] = intrinsics
         if mask is not None:
@@ -375,25 +348,40 @@ class ShardDataset(Dataset):
         if ignore is not None:
             sample["mvobj_ignore"] = torch.from_numpy(ignore.astype(np.float32))[None]
         target = torch.from_numpy(depth if depth is not None else np.zeros(self.target_size, np.float32))[None]
-        if self.transform is not None:
-            sample, target = self.transform(sample, target)
-        return sample, target
+        return images, sample, target
 
-    def _read_images(self, entry: dict, i: int) -> np.ndarray:
-        """Sample ``i``'s images: the raw chunk where it is the bytes of the images, checked against their CRC-32.
+    def image_paths(self) -> dict[tuple, int]:
+        """Where each image goes in ``(sample, target)``: path (``(0, "frames", 1)``) -> view index in the shard."""
+        paths = {(0, "keyframe"): self.views.index(KEYFRAME_VIEW)}
+        paths.update({(0, "frames", j): v for j, v in enumerate(self._frame_views)})
+        if self.return_stereo:
+            paths[(0, "stereoframe")] = self.views.index(STEREO_VIEW)
+        return paths
 
-        Raises:
-            OSError: the read failed, or the bytes do not match the stored CRC-32.
+    def read_into(self, item: int, out: dict[tuple, torch.Tensor]) -> None:
+        """Write sample ``item`` into preallocated tensors instead of new ones (:class:`ShardLoader`'s workers).
+
+        The values are exactly those of ``self[item]``, the images converted
+        straight into their place. ``transform`` cannot run this way.
+
+        Args:
+            item: sample index.
+            out: path into ``(sample, target)`` (``(0, "keyframe")``,
+                ``(0, "poses", 1)``, ``(1,)`` for the target) -> tensor of that
+                entry's shape and dtype, for every tensor of the sample.
         """
-        dset = entry[IMAGES]
-        if entry["raw_chunks"]:
-            images = np.empty(dset.shape[1:], dset.dtype)
-            dset.id.read_direct_chunk((i,) + (0,) * (dset.ndim - 1), out=images.reshape(-1).view(np.uint8))
-        else:
-            images = dset[i]
-        if self.verify_crc and image_crc32(images) != int(entry["small"][IMAGE_CRC32][i]):
-            raise OSError("its images do not match the CRC-32 stored for them")
-        return images
+        if self.transform is not None:
+            raise ValueError("a dataset with a transform cannot be read into preallocated batches; use a DataLoader")
+        images, sample, target = self._read(item)
+        where = self.image_paths()
+        for path, dst in out.items():
+            view = where.get(path)
+            if view is None:
+                dst.copy_(leaf_at((sample, target), path))
+            elif self.images == "float":
+                uint8_to_float(images[view], out=dst)
+            else:
+                dst.copy_(images[view])
 
     def _describe(self, small: dict, i: int) -> str:
         """``sequence 00, frame 4`` of sample ``i`` of a shard (from its small arrays)."""
@@ -401,20 +389,6 @@ class ShardDataset(Dataset):
             return f"sequence {self.sequence_names[int(small[SEQUENCE_INDEX][i])]}, frame {int(small[FRAME_ID][i])}"
         except (KeyError, IndexError):
             return "unknown frame"
-
-    def _verify(self, entry: dict, i: int, read: dict) -> None:
-        """Schema 1: the sample's arrays must hash to its stored SHA-256 (reads what was not read yet)."""
-        arrays = {}
-        for name in self.datasets:
-            if name == SAMPLE_SHA256:
-                continue
-            if name in entry["small"]:
-                arrays[name] = entry["small"][name][i]
-            else:
-                arrays[name] = read[name] if read.get(name) is not None else entry[name][i]
-        stored = entry["small"][SAMPLE_SHA256][i].decode()
-        if sample_checksum(arrays) != stored:
-            raise OSError("its arrays do not match the SHA-256 stored for it")
 
     def _augment(self, images: torch.Tensor) -> torch.Tensor:
         """One colour-jitter draw applied to every (3, H, W) uint8 image of the sample."""

@@ -35,7 +35,7 @@ IMAGE_KEYS = ("keyframe", "frames", "stereoframe")
 _tables: dict[torch.device, torch.Tensor] = {}
 
 
-def uint8_to_float(images: torch.Tensor) -> torch.Tensor:
+def uint8_to_float(images: torch.Tensor, out: Optional[torch.Tensor] = None) -> torch.Tensor:
     """uint8 pixels -> float32 ``x / 255 - 0.5`` on the CPU: a cast, then the division and shift in place.
 
     The three passes run block by block over the flattened tensor
@@ -44,11 +44,17 @@ def uint8_to_float(images: torch.Tensor) -> torch.Tensor:
 
     Args:
         images: uint8 tensor of any shape and layout, e.g. (V, 3, H, W) or (B, 3, H, W).
+        out: contiguous float32 tensor of the same shape to write into
+            (e.g. a batch slot of :class:`monorec.shard_loader.ShardLoader`);
+            None = a new one.
 
     Returns:
-        A new contiguous float32 tensor of the same shape.
+        ``out``, or a new contiguous float32 tensor of the same shape.
     """
-    out = torch.empty(images.shape, dtype=torch.float32, device=images.device)
+    if out is None:
+        out = torch.empty(images.shape, dtype=torch.float32, device=images.device)
+    elif out.shape != images.shape or out.dtype != torch.float32 or not out.is_contiguous():
+        raise ValueError(f"out must be a contiguous float32 tensor of shape {tuple(images.shape)}")
     flat_out, flat_in = out.view(-1), images.reshape(-1)
     for start in range(0, flat_in.numel(), CONVERT_BLOCK):  # cache blocks, not pixels or samples
         block = flat_out[start : start + CONVERT_BLOCK]

@@ -205,10 +205,10 @@ def test_reopens_after_pid_change(built, monkeypatch):
     *_, shards = built
     ds = ShardDataset(shards)
     ds[0]
-    stale = ds._open[0]["file"]
-    ds._pid = -1  # as if this process were a fork of the one that opened the file
+    stale = ds._files._open[0]["file"]
+    ds._files._pid = -1  # as if this process were a fork of the one that opened the file
     ds[1]
-    assert ds._open[0]["file"] is not stale
+    assert ds._files._open[0]["file"] is not stale
 
 
 def test_frame_count_subset_and_too_many(tmp_path):
