@@ -20,6 +20,7 @@ from monorec.data import ShardDataset, sequence_ids
 from monorec.metrics import DEPTH_METRICS, MASK_METRICS, MAX_DEPTH, depth_metrics
 from monorec.model import Mode
 from monorec.network_input import to_network
+from monorec.shard_loader import ShardLoader, can_read_in_place
 from monorec.training.loop import to_device
 
 MASK_THRESHOLD = 0.5  # predicted and auxiliary masks are binarised with > this
@@ -89,13 +90,12 @@ def has_mask_module(model: torch.nn.Module) -> bool:
 
 def _batches(model: torch.nn.Module, dataset: ShardDataset, batch_size: int, num_workers: int) -> Iterator:
     device = next(model.parameters()).device
-    loader = DataLoader(
-        dataset,
-        batch_size=batch_size,
-        shuffle=False,
-        num_workers=num_workers,
-        generator=torch.Generator().manual_seed(0),
-    )
+    options = dict(batch_size=batch_size, shuffle=False, num_workers=num_workers)
+    generator = torch.Generator().manual_seed(0)
+    if can_read_in_place(dataset):
+        loader = ShardLoader(dataset, generator=generator, **options)
+    else:
+        loader = DataLoader(dataset, generator=generator, **options)
     with torch.no_grad():
         for sample, target in loader:
             sample, target = to_network(to_device(sample, device)), to_device(target, device)

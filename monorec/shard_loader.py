@@ -42,6 +42,11 @@ POLL_S = 1.0  # how often a wait for a worker checks that the workers are alive
 JOIN_S = 5.0  # how long close() waits for a worker to exit before terminating it
 
 
+def can_read_in_place(dataset: Any) -> bool:
+    """Whether :class:`ShardLoader` can read ``dataset`` (a shard dataset without a transform)."""
+    return callable(getattr(dataset, "read_into", None)) and getattr(dataset, "transform", None) is None
+
+
 def sample_seed(base_seed: int, item: int) -> int:
     """Seed of torch's generator while sample ``item`` is read in an iteration with ``base_seed``."""
     return int(np.random.SeedSequence([base_seed % 2**64, item]).generate_state(1, np.uint64)[0] >> 1)

@@ -4,9 +4,12 @@ Determinism: the batches of an epoch are a function of (seed, epoch)
 (:mod:`monorec.training.sampling`), DataLoaders draw their worker seeds from
 their own generators, and checkpoints keep every global generator's state, so
 an interrupted and resumed run on the CPU gives the same losses as an
-uninterrupted one. NOTE: with DataLoader workers (``data.num_workers`` > 0)
-the colour jitter is drawn inside the workers and is exact only when resuming
-at an epoch boundary.
+uninterrupted one. Shard datasets are read by
+:class:`monorec.shard_loader.ShardLoader`, which draws each sample's colour
+jitter from (the epoch's generator, the sample's index): exact on resume with
+any ``data.num_workers``. NOTE: another dataset goes through a DataLoader,
+whose jitter is drawn inside its workers and is exact only when resuming at
+an epoch boundary.
 
 Batches travel as uint8 images (``ShardDataset(images="uint8")``: 4x fewer
 bytes from the workers and to the device) and become the network's float
@@ -26,6 +29,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from monorec.metrics import depth_metrics, mask_metrics
 from monorec.network_input import to_network
+from monorec.shard_loader import ShardLoader, can_read_in_place
 from monorec.training import checkpointing
 from monorec.training.config import LossConfig, TrainDataConfig, TrainerConfig
 from monorec.training.logs import RunLogs
@@ -159,9 +163,11 @@ class Trainer:
             values.update(mask_metrics(pred["mask"].detach().float(), pred.get("aux_mask", sample["mvobj_mask"])))
         return values
 
-    def _loader(self, dataset: Dataset, epoch: int, **kwargs) -> DataLoader:
-        # Worker seeds come from this generator, never from the global one.
+    def _loader(self, dataset: Dataset, epoch: int, **kwargs):
+        # Worker and jitter seeds come from this generator, never from the global one.
         generator = torch.Generator().manual_seed(loader_seed(self.seed, epoch))
+        if can_read_in_place(dataset):
+            return ShardLoader(dataset, num_workers=self.data.num_workers, generator=generator, **kwargs)
         return DataLoader(
             dataset,
             num_workers=self.data.num_workers,
