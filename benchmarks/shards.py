@@ -19,7 +19,11 @@ One run, on the same samples:
    on every batch in the main process; each with the shipped read checks
    (the images' CRC-32 over their raw chunk, HDF5's per-chunk fletcher32 on
    the other datasets), fletcher32 on the images too, no checks, and the
-   stored per-sample SHA-256 checked on every read;
+   stored per-sample SHA-256 checked on every read; and the shipped checks
+   through :class:`monorec.shard_loader.ShardLoader` (same batch size,
+   workers and shuffling; samples written in place into reused shared
+   memory): float, uint8 with ``to_network`` in the main process, and uint8
+   left for the training device;
 4. compares HDF5 filters (none, lzf, gzip-1; images and targets) for bytes
    per sample and random single-sample reads, on these samples and, when
    ``../shared/data/kitti_example`` is there, on the real KITTI frame 169,

@@ -25,6 +25,7 @@ alike both times.
 from __future__ import annotations
 
 import multiprocessing
+import pickle
 import queue
 import traceback
 import weakref
@@ -55,7 +56,8 @@ def sample_seed(base_seed: int, item: int) -> int:
 def fill_slot(dataset: Any, slot: BatchSlot, indices: Sequence[int], base_seed: int) -> None:
     """Read samples ``indices`` into the first rows of ``slot``, each with its :func:`sample_seed`."""
     for r, item in enumerate(indices):
-        torch.manual_seed(sample_seed(base_seed, item))
+        # The CPU generator only (the jitter's): torch.manual_seed would also reseed a CUDA trainer's generators.
+        torch.default_generator.manual_seed(sample_seed(base_seed, item))
         dataset.read_into(item, slot.row(r))
 
 
@@ -79,8 +81,6 @@ def _worker(dataset: Any, layout: SlotLayout, tasks, results) -> None:
 
 def _portable(exc: Exception) -> tuple[Optional[Exception], str]:
     """The exception if it pickles, and its traceback text."""
-    import pickle
-
     text = traceback.format_exc()
     try:
         pickle.loads(pickle.dumps(exc))

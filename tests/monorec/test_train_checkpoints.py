@@ -89,6 +89,22 @@ def test_resume_gives_the_same_losses(uninterrupted, plain_shards, tmp_path):
     assert all(torch.equal(final[k], reference[k]) for k in reference)
 
 
+def test_resume_with_loader_workers_gives_the_same_losses(uninterrupted, plain_shards, tmp_path):
+    """Jitter drawn per sample in 2 workers: a mid-epoch resume matches the in-process uninterrupted run."""
+    out, _ = uninterrupted
+    workers = "data.num_workers=2"
+    capped = train(
+        stage_config("depth_bootstrap", *RUN, workers, "trainer.max_steps=3"),
+        tmp_path,
+        shards=plain_shards,
+        val_shards=plain_shards,
+        **QUIET,
+    )
+    cfg = stage_config("depth_bootstrap", *RUN, workers)
+    train(cfg, tmp_path, shards=plain_shards, val_shards=plain_shards, resume=capped.last, **QUIET)
+    assert rows(tmp_path / "steps.csv") == rows(out / "steps.csv")
+
+
 def test_init_needs_the_modules_the_stage_starts_from(uninterrupted, mask_shards, tmp_path):
     _, result = uninterrupted  # a depth-bootstrap checkpoint: no MaskModule
     with pytest.raises(CheckpointError, match="no mask module"):
