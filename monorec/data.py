@@ -285,12 +285,11 @@ class ShardDataset(Dataset):
         images, sample, target = self._read(item)
         if self.images == "float":
             images = uint8_to_float(images)
-        for path, view in self.image_paths().items():
-            entry = sample[path[1]]
-            if len(path) == 2:
-                sample[path[1]] = images[view]
+        for (_, key, *index), view in self.image_paths().items():
+            if index:  # ("frames", j)
+                sample[key][index[0]] = images[view]
             else:
-                entry[path[2]] = images[view]
+                sample[key] = images[view]
         if self.transform is not None:
             sample, target = self.transform(sample, target)
         return sample, target

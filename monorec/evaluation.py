@@ -112,7 +112,7 @@ def evaluate_model(
         dataset: shards opened with the GT target (``target="gt"``) and, to score
             masks, ``return_mvobj_mask=True``.
         batch_size: samples per batch (the official evaluation uses 2).
-        num_workers: DataLoader workers.
+        num_workers: loader worker processes (ShardLoader; a DataLoader for other datasets).
     """
     result, per_batch, counts = ModelEvaluation(), {k: [] for k in DEPTH_METRICS}, MaskCounts()
     masks = dataset.return_mvobj_mask and has_mask_module(model)

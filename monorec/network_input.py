@@ -128,7 +128,7 @@ class SampleColorJitter:
     torchvision's ``ColorJitter`` (brightness, contrast and saturation 0.2,
     hue 0.1) on the uint8 tensors, as the official loader jitters its PIL
     images: the result is uint8 again, so the uint8 and float paths share it.
-    Draws come from torch's global generator (seeded per DataLoader worker).
+    Draws come from torch's global generator (seeded per sample by ShardLoader, per worker by a DataLoader).
     """
 
     def __init__(self) -> None:

@@ -25,7 +25,7 @@ def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shards", type=Path, required=True, help="shard folder (manifest.json and shard-*.h5)")
     parser.add_argument("--batch-size", type=int, default=2, help="samples per forward pass (default 2, official)")
     parser.add_argument(
-        "--workers", type=int, default=None, help="DataLoader worker processes (default: the CPUs, at most 4)"
+        "--workers", type=int, default=None, help="loader worker processes (default: the CPUs, at most 4)"
     )
     parser.add_argument("--device", choices=DEVICES, default="auto", help="where the model runs (default auto)")
     parser.add_argument(
