@@ -2,7 +2,7 @@
 # The short prepared check of the CUDA path (issue 12, item 4), for a machine with a GPU.
 #
 # Runs, each with its output under OUT (default ./out/cuda-check):
-#   1. the CPU-vs-CUDA equality tests (every test that skips without CUDA: pytest -m "not slow" -k cuda);
+#   1. the CPU-vs-CUDA equality tests and the device tests (pytest -k "cuda or device": they skip without CUDA);
 #   2. `datagen build-masks --device cuda` on the demo sequence with configs/classical.yaml, and with the
 #      Mask R-CNN and VGG-16 backends (random weights), each timed;
 #   3. benchmarks/cost_volume.py --device cuda (the network's cost volume against the official algorithm);
@@ -33,7 +33,7 @@ step() {  # step NAME COMMAND...: run, log to OUT/NAME.log, keep the first failu
 
 python -c "import torch; print('torch', torch.__version__, 'cuda', torch.cuda.is_available(), \
 torch.cuda.get_device_name(0) if torch.cuda.is_available() else '')"
-step equality python -m pytest -q -p no:cacheprovider -k "cuda or device" tests/monorec tests/datagen tests/workflows
+step equality python -m pytest -q -p no:cacheprovider -k "cuda or device"
 step synth datagen synth --out "$OUT/dataset" --frames 12 --seed 3
 for backends in classical maskrcnn+vgg16; do
     sets=()
@@ -44,7 +44,7 @@ for backends in classical maskrcnn+vgg16; do
     step "build-masks-$backends" datagen build-masks --config configs/classical.yaml --dataset "$OUT/dataset" \
         --sequences 00 --out "$OUT/masks-$backends" --device "$DEVICE" --workers 0 "${sets[@]}"
 done
-step cost-volume python benchmarks/cost_volume.py --device "$DEVICE"
+step cost-volume python benchmarks/cost_volume.py --device "$DEVICE" --repeats 3 --batches 1 2
 step shard-loader python - "$OUT" "$DEVICE" <<'EOF'
 import sys
 from pathlib import Path
