@@ -10,7 +10,9 @@ are gone; what remains is reading the shards (docs/shards.md: figures).
 
 Batches are views of the loader's memory: a batch, or any view of it, that
 the caller keeps stays valid (its memory is not reused while referenced);
-holding many batches holds that many slots.
+holding many batches holds that many slots. NOTE: the slots are pageable
+memory, not pinned: a ``non_blocking`` copy to CUDA from them returns only
+once the source has been read, so a slot is never reused under a copy.
 
 Colour jitter: each sample is read with torch's generator seeded from
 ``(base seed, sample index)``, so a sample's jitter depends neither on
