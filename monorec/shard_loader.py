@@ -191,8 +191,12 @@ class ShardLoader:
     def _in_process(self, batches: list[list[int]], base: int) -> Iterator[Any]:
         for number, indices in enumerate(batches):
             slot_id = self._free_slot()
-            with torch.random.fork_rng(devices=[]):  # the caller's generator state is left as it was
-                fill_slot(self.dataset, self._slots[slot_id], indices, base)
+            try:
+                with torch.random.fork_rng(devices=[]):  # the caller's generator state is left as it was
+                    fill_slot(self.dataset, self._slots[slot_id], indices, base)
+            except BaseException:
+                self._reserved.discard(slot_id)  # a failed read must not keep its slot
+                raise
             yield self._yield(slot_id, len(indices))
 
     # ------------------------------------------------------------- workers

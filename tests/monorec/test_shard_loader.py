@@ -139,6 +139,8 @@ def test_a_damaged_sample_raises_the_datasets_error_naming_the_shard(shards, tmp
         loader = ShardLoader(ShardDataset(copy), batch_size=1, num_workers=workers)
         with pytest.raises(ShardError, match=r"shard-00001.h5: sample 1 \(sequence 00, frame 4\)"):
             list(loader)
+        if workers == 0:  # the failed batch's slot is free again (with workers, batches still in flight hold theirs)
+            assert not loader._reserved
         loader.close()
 
 
