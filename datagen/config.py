@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
-from monorec.config import CostVolumeConfig, RuntimeConfig, load_config, section, setting
+from base.config import load_config, section, setting
+from monorec.config import CostVolumeConfig, RuntimeConfig
 
 # --------------------------------------------------------------------------- data
 
@@ -417,5 +418,5 @@ class PipelineConfig:
 
 
 def load_pipeline_config(path: Union[str, Path, None] = None, overrides: Sequence[str] = ()) -> PipelineConfig:
-    """Load a pipeline YAML file (or only defaults) and ``--set`` overrides (see :func:`monorec.config.load_config`)."""
+    """Load a pipeline YAML file (or only defaults) and ``--set`` overrides (see :func:`base.config.load_config`)."""
     return load_config(PipelineConfig, path, overrides)

@@ -27,7 +27,7 @@ from typing import Any, Iterable, Literal
 import torch
 from torch import nn
 
-from monorec.files import atomic_path
+from base.files import atomic_path
 
 Part = Literal["all", "depth", "mask"]
 PART_PREFIX = {"depth": "depth_module.", "mask": "att_module."}  # state-dict prefixes of the two modules
@@ -186,7 +186,7 @@ def save_checkpoint(
     JSON configs; :func:`monorec.model.model_from_checkpoint` rebuilds the
     model from it. ``extra`` adds entries beside the official ones (the
     trainer's resume state). The file is written atomically
-    (:func:`monorec.files.atomic_path`), so a crash leaves no half-written
+    (:func:`base.files.atomic_path`), so a crash leaves no half-written
     checkpoint.
     """
     _check_plain(config, "config")

@@ -19,7 +19,7 @@ binary little-endian PLY that Open3D, MeshLab and CloudCompare open::
 :class:`PlyWriter` keeps no points in memory: it appends each batch to a
 hidden body file beside the final name and, when closed, writes the header
 (which needs N) and the body to the final name atomically
-(:func:`monorec.files.atomic_path`), so memory does not grow with the cloud
+(:func:`base.files.atomic_path`), so memory does not grow with the cloud
 and a final name never holds a partial cloud. With voxel down-sampling the
 writer keeps one 8-byte key per point written (:class:`VoxelFilter`), so
 memory grows only with the points written.
@@ -34,7 +34,7 @@ from typing import Optional, Union
 
 import numpy as np
 
-from monorec.files import atomic_path, temp_path_for
+from base.files import atomic_path, temp_path_for
 
 PLY_VERSION = 1
 VERTEX = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])

@@ -21,7 +21,8 @@ import numpy as np
 import torch
 from torch.utils.data import Subset
 
-from monorec.config import dump_yaml
+from base.config import dump_yaml
+from base.files import write_text_atomic
 from monorec.data import (
     MVOBJ_IGNORE,
     MVOBJ_MASK,
@@ -30,7 +31,6 @@ from monorec.data import (
     default_loader_workers,
     load_manifest,
 )
-from monorec.files import write_text_atomic
 from monorec.metrics import DEPTH_METRICS, MASK_METRICS
 from monorec.model import Mode, MonoRecModel
 from monorec.training import checkpointing
@@ -40,7 +40,6 @@ from monorec.training.logs import RunLogs
 from monorec.training.loop import Trainer, TrainResult, TrainState
 from monorec.training.schedule import build_optimizer, build_scheduler
 from monorec.training.stages import STAGES, TrainingStage
-from monorec.training.write_errors import naming
 
 PathLike = Union[str, Path]
 CONFIG_NAME = "config.yaml"
@@ -240,8 +239,7 @@ def train(
         state = _resume(Path(resume), cfg, model, optimizer, scheduler, scaler)
         logs.resume_at(state.epoch, state.step)
         log(f"resumed from {resume}: epoch {state.epoch} done, step {state.step}")
-    with naming(out / CONFIG_NAME):
-        write_text_atomic(out / CONFIG_NAME, dump_yaml(cfg))
+    write_text_atomic(out / CONFIG_NAME, dump_yaml(cfg))
     workers = cfg.data.num_workers if cfg.data.num_workers is not None else default_loader_workers()
     trainer = Trainer(
         model=model,

@@ -1,4 +1,4 @@
-"""Shared fixtures: the real KITTI example (skipped when absent) and tiny fake datasets."""
+"""Shared fixtures: the real KITTI example (skipped when absent), tiny fake datasets, a fake clock."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 from helpers.fakes import write_kitti
+
+import base.progress
 
 # The shared data lives beside the checkout; MONOREC_SHARED points elsewhere.
 SHARED = Path(os.environ.get("MONOREC_SHARED", Path(__file__).resolve().parents[2] / "shared"))
@@ -31,3 +33,21 @@ def reference_dir() -> Path:
 @pytest.fixture
 def tiny_kitti(tmp_path) -> Path:
     return write_kitti(tmp_path / "ds")
+
+
+class FakeClock:
+    """Stands in for the ``time`` module of :mod:`base.progress`: ``monotonic`` is what a test sets."""
+
+    def __init__(self, now: float = 100.0):
+        self.now = now
+
+    def monotonic(self) -> float:
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch) -> FakeClock:
+    """The progress displays' clock, moved by hand (``clock.now += 2``): exact rates and ETAs."""
+    fake = FakeClock()
+    monkeypatch.setattr(base.progress, "time", fake)
+    return fake

@@ -1,7 +1,9 @@
 """The architecture rules of docs/design.md, checked on the source with ``ast``.
 
 * No import cycle between modules (function-level imports included).
-* ``monorec`` imports neither ``datagen`` nor ``workflows``; ``workflows`` imports no ``datagen``.
+* The layers point one way: ``datagen`` -> {``workflows``, ``monorec``} -> ``base``: ``base``
+  imports no project package, ``monorec`` neither ``datagen`` nor ``workflows``, ``workflows``
+  neither ``datagen`` nor ``monorec``.
 * No module of the packages over 450 lines; ``os.replace`` in one module only.
 * No public class name defined in two modules.
 * Files cited in code and docs exist in the repository.
@@ -17,7 +19,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("monorec", "datagen", "workflows")
+PACKAGES = ("base", "monorec", "datagen", "workflows")
 MAX_LINES = 450
 
 
@@ -70,15 +72,28 @@ def _package(module: str) -> str:
 
 def test_monorec_imports_neither_datagen_nor_workflows():
     bad = sorted(
-        (m, i) for m, deps in GRAPH.items() if _package(m) == "monorec" for i in deps if _package(i) != "monorec"
+        (m, i)
+        for m, deps in GRAPH.items()
+        if _package(m) == "monorec"
+        for i in deps
+        if _package(i) in ("datagen", "workflows")
     )
     assert not bad
 
 
-def test_workflows_imports_no_datagen():
+def test_workflows_imports_neither_datagen_nor_monorec():
     bad = sorted(
-        (m, i) for m, deps in GRAPH.items() if _package(m) == "workflows" for i in deps if _package(i) == "datagen"
+        (m, i)
+        for m, deps in GRAPH.items()
+        if _package(m) == "workflows"
+        for i in deps
+        if _package(i) in ("datagen", "monorec")
     )
+    assert not bad
+
+
+def test_base_imports_no_project_package():
+    bad = sorted((m, i) for m, deps in GRAPH.items() if _package(m) == "base" for i in deps if _package(i) != "base")
     assert not bad
 
 
@@ -126,7 +141,7 @@ def test_os_replace_in_one_module():
         and isinstance(node.value, ast.Name)
         and node.value.id == "os"
     )
-    assert set(users) == {"monorec.files"}
+    assert set(users) == {"base.files"}
 
 
 def test_no_public_class_defined_twice():
@@ -139,7 +154,7 @@ def test_no_public_class_defined_twice():
 
 
 CITED = re.compile(
-    r"(?<![\w./-])((?:docs|configs|benchmarks|tests|monorec|datagen|workflows)/[\w./-]+\.(?:md|py|yaml))"
+    r"(?<![\w./-])((?:docs|configs|benchmarks|tests|base|monorec|datagen|workflows)/[\w./-]+\.(?:md|py|yaml))"
 )
 UPPER_DOCS = re.compile(r"\b(DESIGN\.md|DEVELOPERS\.md)\b")
 

@@ -14,11 +14,11 @@ reads itself, and the keys of the inputs it consumed. Keys therefore chain:
 changing a section recomputes the stages that read it and everything
 downstream of them, and nothing else.
 
-Every file is written with :func:`monorec.files.atomic_path` (a hidden
+Every file is written with :func:`base.files.atomic_path` (a hidden
 temporary name in its final folder, fsynced, then renamed), so a final name
 never holds a partial file even when the writer is killed. Hidden ``*.tmp``
 leftovers of killed writers are removed by
-:func:`monorec.files.remove_temp_files` at the start of a run.
+:func:`base.files.remove_temp_files` at the start of a run.
 
 Every result has a checksum file beside it (:func:`checksum_path`: the
 SHA-256 of the result's bytes, written before the result is renamed into
@@ -41,8 +41,8 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Iterator, Optional, Sequence
 
-from monorec.config import config_hash
-from monorec.files import TEMP_TAG, sha256_file, write_bytes_atomic
+from base.config import config_hash
+from base.files import TEMP_TAG, sha256_file, write_bytes_atomic
 from workflows.errors import WorkDirBusy
 from workflows.locks import exclusive_lock
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Optional
 
-from monorec.files import write_json_atomic
+from base.files import write_json_atomic
 from workflows.cache import MANIFEST_NAME
 from workflows.status import CACHED, CANCELLED, COMPUTED, FAILED, SKIPPED
 from workflows.task_runner import Outcome
@@ -169,7 +169,7 @@ class RunReport:
 
     def write(self, path: Path) -> Path:
         """Write the report atomically (an OSError names the file)."""
-        return write_json_named(Path(path), self.to_json())
+        return write_json_atomic(Path(path), self.to_json())
 
 
 def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], started: float) -> Path:
@@ -209,17 +209,7 @@ def write_manifest(work_dir: Path, keys: dict, outcomes: Iterable[Outcome], star
         "cached": sum(t["status"] == CACHED for t in tasks),
         "tasks": tasks,
     }
-    return write_json_named(work_dir / MANIFEST_NAME, doc)
-
-
-def write_json_named(path: Path, doc: dict) -> Path:
-    """:func:`monorec.files.write_json_atomic`, with the file named in an OSError (a full disk)."""
-    try:
-        return write_json_atomic(path, doc)
-    except OSError as exc:
-        if exc.filename is None:
-            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
-        raise
+    return write_json_atomic(work_dir / MANIFEST_NAME, doc)
 
 
 def run_status(outcomes: Iterable[Outcome], interrupted: bool = False) -> str:

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Optional
 
-from monorec.files import atomic_path, sha256_file
+from base.files import atomic_path, sha256_file
 from workflows.cache import CorruptCacheEntry, is_cached, load_verified, partial_path, read_checksum, write_checksum
 from workflows.graph import Dep, Task, TaskId
 from workflows.stage import SEQUENCE_SCOPE, StageSpec
@@ -216,14 +216,9 @@ def save_result(spec: StageSpec, result: Any, target: Path, checksum_file: bool 
     Partial results (``checksum_file`` False) get none: their consumers check
     them against the digest their outcome carries.
     """
-    try:
-        with atomic_path(target, spec.suffix) as tmp:
-            spec.save(result, tmp)
-            digest = sha256_file(tmp)
-            if checksum_file:
-                write_checksum(target, digest)
-    except OSError as exc:
-        if exc.filename is None:  # e.g. ENOSPC from inside a library's write: name the file
-            raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from exc
-        raise
+    with atomic_path(target, spec.suffix) as tmp:  # an OS error names target (a full disk inside a library)
+        spec.save(result, tmp)
+        digest = sha256_file(tmp)
+        if checksum_file:
+            write_checksum(target, digest)
     return digest

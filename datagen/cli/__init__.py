@@ -11,7 +11,8 @@ import importlib
 import sys
 from typing import Optional, Sequence
 
-from datagen.cli.common import run_guarded
+from base.cli import run_guarded
+from datagen.cli.common import BAD_INPUT
 
 # Subcommand -> its module, in help order. main() imports only the one it runs, so a
 # command (and every dask worker process it starts, which imports this script) loads
@@ -57,7 +58,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    return run_guarded(args.func, args)
+    return run_guarded(args.func, args, bad_input=BAD_INPUT)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,9 @@ import sys
 import time
 from pathlib import Path
 
-from datagen.cli.common import EXIT_FAILED, CommandError, add_config_options, add_dataset_options, config_from_args
+from base.cli import EXIT_FAILED, CommandError, describe_os_error, parse_frames
+from base.config import config_hash
+from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.masks import outputs
 from datagen.masks.checks import check_all
 from datagen.masks.export import EXPORT_STAGE, OUTPUT_STAGES, backends
@@ -35,8 +37,6 @@ from datagen.readers import open_sequences
 from datagen.readers.names import check_sequence_name
 from datagen.report.html_page import finish_run
 from datagen.run_resources import run_context
-from monorec.cli.common import parse_frames
-from monorec.config import config_hash
 from workflows import RunPlan, run_stages
 from workflows.cli_options import add_cluster_options, cluster_from_args, run_options_from_args
 from workflows.engine import RunHooks, check_options
@@ -149,19 +149,13 @@ def run(args: argparse.Namespace) -> int:
             book.record.save()
     except OSError as exc:
         print(
-            f"error: {os_error_text(exc)}; nothing partial is left under a final name, rerun when fixed",
+            f"error: cannot write {describe_os_error(exc)}; "
+            "nothing partial is left under a final name, rerun when fixed",
             file=sys.stderr,
         )
         return EXIT_FAILED
     print(format_summary(done["summary"], out, book) + f"\nreport        {report_html}")
     return report.exit_code
-
-
-def os_error_text(exc: OSError) -> str:
-    """``cannot write PATH: [Errno 28] No space left on device`` (path and errno, no traceback)."""
-    where = f" {exc.filename}" if exc.filename else ""
-    code = f"[Errno {exc.errno}] " if exc.errno is not None else ""
-    return f"cannot write{where}: {code}{exc.strerror or exc}"
 
 
 def run_summary(report, plan: RunPlan, skipped, cfg, device: str, book: OutputBook, seconds: float) -> RunSummary:

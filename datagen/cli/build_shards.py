@@ -13,17 +13,11 @@ rerun. Exit 130 on Ctrl-C.
 from __future__ import annotations
 
 import argparse
-import errno
 import sys
 from pathlib import Path
 
-from datagen.cli.common import (
-    EXIT_FAILED,
-    CommandError,
-    add_config_options,
-    add_dataset_options,
-    config_from_args,
-)
+from base.cli import EXIT_FAILED, CommandError, describe_os_error
+from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.shards import BuildSummary, ShardBuildError, plan_build, run_plan
 from datagen.shards.pipeline import STAGE
 from workflows.cli_options import add_cluster_options, cluster_from_args
@@ -77,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_failures(exc, plan.out), file=sys.stderr)
         return EXIT_FAILED
     except OSError as exc:  # the folder, its lock, the run report or the manifest (e.g. a full disk)
-        print(f"error: {describe_os_error(exc)}; nothing was lost: rerun to resume", file=sys.stderr)
+        print(f"error: cannot write {describe_os_error(exc)}; nothing was lost: rerun to resume", file=sys.stderr)
         return EXIT_FAILED
     print(format_summary(summary))
     return 0
@@ -91,14 +85,6 @@ def format_failures(exc: ShardBuildError, out: Path) -> str:
     ]
     lines += [f"  {file}: {why}" for file, why in exc.failures]
     return "\n".join(lines)
-
-
-def describe_os_error(exc: OSError) -> str:
-    """``cannot write PATH: STRERROR (errno N, ENAME)``."""
-    name = errno.errorcode.get(exc.errno, "") if exc.errno is not None else ""
-    code = f" (errno {exc.errno}{', ' + name if name else ''})" if exc.errno is not None else ""
-    where = f" {exc.filename}" if exc.filename else ""
-    return f"cannot write{where}: {exc.strerror or exc}{code}"
 
 
 def format_summary(s: BuildSummary) -> str:

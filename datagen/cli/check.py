@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import argparse
 
+from base.progress import Progress
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.readers import SequenceInfo, open_sequences
 from datagen.readers.decode_check import DecodedFiles, decode_sequence, files_to_decode
-from monorec.progress import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -12,8 +12,9 @@ import argparse
 import time
 from pathlib import Path
 
+from base.cli import CommandError
 from datagen.cli import check, demo_masks, demo_shards, synth
-from datagen.cli.common import CommandError, config_from_args
+from datagen.cli.common import config_from_args
 from datagen.readers import open_sequences
 
 REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"

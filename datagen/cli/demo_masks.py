@@ -21,8 +21,8 @@ def run_step(step: int, dataset: Path, out: Path, config: Path, overrides: Seque
     Raises:
         CommandError: build-masks failed (its messages are already printed).
     """
+    from base.cli import CommandError
     from datagen.cli import build_masks, build_parser
-    from datagen.cli.common import CommandError
 
     masks = out / "masks"
     print(f"[{step}] masks: build-masks --config {config} (in this process)")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from datagen.cli.common import CommandError
+from base.cli import CommandError
+from base.files import write_bytes_atomic
 from datagen.masks.evaluation import GroundTruthError, evaluate_masks, format_table
 from datagen.masks.outputs import canonical_json
-from monorec.files import write_bytes_atomic
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -14,8 +14,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from base.cli import CommandError
+from base.config import config_hash
+from base.progress import Progress
 from datagen.cli.build_masks import DEVICES, resolve_device
-from datagen.cli.common import CommandError, add_config_options, add_dataset_options, config_from_args
+from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.cloud.fusion import CloudError, CloudResult, cloud_frames, fuse_sequence
 from datagen.cloud.record import write_record
 from datagen.cloud.static_depth import StaticDepth, StaticDepthError
@@ -28,9 +31,7 @@ from datagen.readers import open_sequences
 from datagen.report.html_page import write_report
 from monorec.cli.cloud_options import add_cloud_options, cloud_options_from_args
 from monorec.cloud_preview import render_preview, write_preview
-from monorec.config import config_hash
 from monorec.ply import read_ply
-from monorec.progress import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:

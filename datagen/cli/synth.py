@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from datagen.cli.common import CommandError
-from monorec.progress import Progress
+from base.cli import CommandError
+from base.progress import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:

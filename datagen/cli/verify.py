@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from datagen.cli.common import EXIT_FAILED, CommandError
+from base.cli import EXIT_FAILED, CommandError
+from base.progress import Progress
 from datagen.shards import VerifyReport, verify_shards
 from monorec.data import ShardError
-from monorec.progress import Progress
 
 MAX_LISTED = 50  # bad samples printed; the rest are counted
 

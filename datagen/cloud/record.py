@@ -14,8 +14,8 @@ import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Optional
 
+from base.files import write_text_atomic
 from datagen.masks.outputs import canonical_json, read_json
-from monorec.files import write_text_atomic
 
 if TYPE_CHECKING:  # types only: the report reads this record and must not load torch for it
     from datagen.cloud.fusion import CloudResult

@@ -25,13 +25,13 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from base.config import config_hash
 from datagen.config import PipelineConfig
 from datagen.masks import outputs
 from datagen.masks.record import write_files
 from datagen.run_resources import sequence_reader
 from datagen.stages.matching import undecided_pixels
 from datagen.stages.types import FrameDecision
-from monorec.config import config_hash
 
 EXPORT_STAGE = "export"
 INDEX_STAGE = "index"

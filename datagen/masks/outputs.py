@@ -14,7 +14,7 @@ The first two are exactly what the official MonoRec loader
 (``return_mvobj_mask``, ``use_index_mask=("index_mask",)``) and its
 ``preprocess_kitti_mvobj_index_mask.py`` read; docs/mask-layout.md says how.
 
-Every file is written atomically (:func:`monorec.files.write_bytes_atomic`):
+Every file is written atomically (:func:`base.files.write_bytes_atomic`):
 a final name never holds a partial file. Output is
 byte-deterministic: ``np.save`` of a bool array, JSON with sorted keys (the
 index mask sorted by frame id), floats rounded to :data:`FLOAT_DIGITS`
@@ -36,8 +36,8 @@ from typing import Any, Mapping, Optional, Union
 import cv2
 import numpy as np
 
+from base.files import write_bytes_atomic
 from datagen.stages.types import InstanceRecord, MatchResult, TrackMatch
-from monorec.files import write_bytes_atomic
 
 LAYOUT_VERSION = 1
 AUX_SCHEMA_VERSION = 1

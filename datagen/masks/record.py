@@ -42,8 +42,8 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional
 
+from base.files import sha256_file, write_bytes_atomic
 from datagen.masks.outputs import LAYOUT_VERSION, PathLike, canonical_json, read_json
-from monorec.files import sha256_file, write_bytes_atomic
 
 RECORD_NAME = "record.json"
 RECORD_SCHEMA_VERSION = 1

@@ -14,9 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
+from base.config import config_hash, dump_yaml
+from base.files import write_text_atomic
 from datagen.config import PipelineConfig, load_pipeline_config
-from monorec.config import config_hash, dump_yaml
-from monorec.files import write_text_atomic
 
 RUN_CONFIG_NAME = "run-config.yaml"
 HEADER = "# The resolved config of the last build-masks run into this folder (written by build-masks).\n"
@@ -37,7 +37,7 @@ def recorded_config(out: Path) -> Optional[PipelineConfig]:
     """The config recorded in ``out``, or None when there is none.
 
     Raises:
-        monorec.config.ConfigError: the file does not load (the message names it).
+        base.config.ConfigError: the file does not load (the message names it).
     """
     path = run_config_path(out)
     return load_pipeline_config(path) if path.is_file() else None

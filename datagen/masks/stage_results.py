@@ -22,7 +22,7 @@ serialisation. Its sequence and frame id are left blank ("" and 0): nothing
 reads them back, and the export writes the real ones to ``aux/<frame>.json``.
 
 **Atomicity is not handled here.** The engine (``workflows.task_runner``) hands
-each saver a temporary path from :func:`monorec.files.atomic_path`, which
+each saver a temporary path from :func:`base.files.atomic_path`, which
 fsyncs the file and renames it over the cache name, so a cache name never
 holds a partial file. What the savers must do is write exactly the path they
 are given (no suffix appended: see :func:`_save_arrays`), and write the same

@@ -3,7 +3,7 @@
 Where the file lives is part of the output layout (:func:`datagen.masks.outputs.summary_path`);
 this module says what it holds (schema :data:`SUMMARY_SCHEMA_VERSION`) and
 writes it with the layout's atomic, byte-deterministic JSON
-(:func:`datagen.masks.outputs.canonical_json`, :func:`monorec.files.write_bytes_atomic`).
+(:func:`datagen.masks.outputs.canonical_json`, :func:`base.files.write_bytes_atomic`).
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from base.files import write_bytes_atomic
 from datagen.masks.outputs import LAYOUT_VERSION, PathLike, canonical_json, read_json, summary_path
 from datagen.stages.types import MatchResult
-from monorec.files import write_bytes_atomic
 
 SUMMARY_SCHEMA_VERSION = 1
 

@@ -25,10 +25,10 @@ from typing import Iterable, Optional, Sequence
 
 from PIL import Image
 
+from base.files import write_text_atomic
 from datagen.config import PipelineConfig
 from datagen.masks.run_config import record_config
 from datagen.report.contents import DECISIONS, ReportContents, read_contents
-from monorec.files import write_text_atomic
 
 REPORT_HTML = "report.html"
 THUMB_WIDTH = 150  # pixels

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence, TextIO
 
+from base.config import to_plain
+from base.files import remove_temp_files
 from datagen.config import PipelineConfig
 from datagen.masks.outputs import index_mask_path
 from datagen.run_resources import run_context
@@ -31,8 +33,6 @@ from datagen.shards.pipeline import STAGE, shard_specs, unit_plan
 from datagen.shards.plan import BuildPlan, ShardBuild, plan_build
 from datagen.shards.shard_task import ShardResult, load_result
 from monorec import data as contract
-from monorec.config import to_plain
-from monorec.files import remove_temp_files
 from workflows import ClusterOptions, RunOptions, RunReport, run_stages
 from workflows.cache import work_dir_lock
 from workflows.status import CANCELLED, COMPUTED, OK_STATES

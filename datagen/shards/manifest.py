@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
+from base.files import write_text_atomic
 from datagen.shards.layout import ShardLayout
 from monorec import data as contract
-from monorec.files import write_text_atomic
 
 CREATED_BY = "datagen build-shards"
 
@@ -62,7 +62,7 @@ def build_manifest(
     """The manifest as JSON data.
 
     Args:
-        config: the whole config used, as plain data (``monorec.config.to_plain``).
+        config: the whole config used, as plain data (``base.config.to_plain``).
         dataset: the source dataset root.
         layout_name: ``kitti`` or ``custom``.
         sequences: per sequence ``{"name", "stereo", "frames", "samples", "moving_flag_source"}``.

@@ -1,7 +1,7 @@
 """One shard file, written atomically.
 
 The shard is written under a temporary name in the same folder
-(:func:`monorec.files.atomic_path`), hashed, and only then fsynced and renamed
+(:func:`base.files.atomic_path`), hashed, and only then fsynced and renamed
 to its final name, so a reader never sees a partial shard under a final name.
 One call writes one file; the build never gives two processes the same file.
 """
@@ -15,11 +15,11 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from base.files import atomic_path, sha256_file
 from datagen.shards.h5_write import create_h5
 from datagen.shards.layout import CHECKSUM_DTYPE, ShardLayout
 from datagen.shards.samples import sample_checksum
 from monorec import data as contract
-from monorec.files import atomic_path, sha256_file
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from base.files import write_text_atomic
 from datagen.readers.depth_targets import encode_dvso, encode_lidar
 from datagen.synth import writer
 from datagen.synth.kitti import format_calib, format_poses, format_times
@@ -26,7 +27,6 @@ from datagen.synth.params import (
 from datagen.synth.render import CameraView, finish_image, render_view
 from datagen.synth.scene import Scene, build_scene
 from datagen.synth.sparse import select_points
-from monorec.files import write_text_atomic
 
 #: Image sides must be multiples of this (the network's downsampling).
 SIZE_MULTIPLE = 32

@@ -27,8 +27,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from base.files import TEMP_FILE, write_bytes_atomic, write_text_atomic
 from datagen.synth.params import INSTANCE_CLASS_FACTOR
-from monorec.files import TEMP_FILE, write_bytes_atomic, write_text_atomic
 
 #: Version of the ground-truth layout (moving masks, instances.json).
 GT_VERSION = 1
@@ -141,7 +141,7 @@ def remove_stale(paths: SequencePaths, frames: int) -> None:
     """Delete frame files of an earlier, longer run and orphaned temp files.
 
     Only names this writer produces (``NNNNNN.png`` / ``NNNNNN.npy`` with an id
-    >= ``frames``, and hidden temporary files, :data:`monorec.files.TEMP_FILE`) in its own folders are
+    >= ``frames``, and hidden temporary files, :data:`base.files.TEMP_FILE`) in its own folders are
     touched.
     """
     for folder in paths.frame_folders():

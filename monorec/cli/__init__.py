@@ -14,12 +14,13 @@ from __future__ import annotations
 import argparse
 from typing import Optional, Sequence
 
-from monorec.cli.common import run_guarded
+from base.cli import run_guarded
+from monorec.cli.common import bad_input_errors
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``monorec`` argument parser with every subcommand registered."""
-    # Imported here: ``datagen`` imports monorec.cli.common, and must not load torch with it.
+    # Imported here: ``datagen`` imports monorec.cli.cloud_options, and must not load torch with it.
     from monorec.cli import evaluate, pointcloud, predict, train
 
     parser = argparse.ArgumentParser(prog="monorec", description="Train, run and evaluate MonoRec on HDF5 shards.")
@@ -45,4 +46,4 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return run_guarded(args.func, args)
+    return run_guarded(args.func, args, bad_input=bad_input_errors())

@@ -3,18 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import errno
-import sys
 from pathlib import Path
 
-EXIT_FAILED = 1  # an OS error while writing (disk full, ...): the message names the file and errno
-EXIT_BAD_INPUT = 2  # bad config, shards, checkpoint or arguments
-EXIT_INTERRUPTED = 130
+from base.cli import CommandError
+
 DEVICES = ("auto", "cpu", "cuda")
-
-
-class CommandError(Exception):
-    """A usage problem found after parsing (exit code 2)."""
 
 
 def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
@@ -42,13 +35,6 @@ def loader_workers(args: argparse.Namespace) -> int:
     return args.workers if args.workers is not None else default_loader_workers()
 
 
-def describe_os_error(exc: OSError) -> str:
-    """``PATH: strerror (errno N, ENAME)`` for the message of a failed write."""
-    name = errno.errorcode.get(exc.errno, "?") if exc.errno is not None else "?"
-    where = f"{exc.filename}: " if exc.filename else ""
-    return f"{where}{exc.strerror or exc} (errno {exc.errno}, {name})"
-
-
 def load_model(args: argparse.Namespace):
     """The checkpoint's MonoRecModel, in eval mode on the requested device."""
     from monorec import checkpoints
@@ -66,33 +52,14 @@ def load_model(args: argparse.Namespace):
     return model.eval().to(resolve_device(args.device))
 
 
-def run_guarded(func, args: argparse.Namespace) -> int:
-    """Run a subcommand, turning expected errors into a message and exit code 2."""
-    from monorec.config import ConfigError
+def bad_input_errors() -> tuple[type, ...]:
+    """The library's exceptions that ``monorec`` reports as bad input (exit 2), beside the shared ones.
+
+    Imported on call: they live in modules that load torch, which ``monorec --help`` must not.
+    """
     from monorec.data import ShardError
     from monorec.train import TrainError
     from monorec.training.checkpointing import CheckpointError
 
-    try:
-        return int(func(args) or 0)
-    except (ConfigError, ShardError, TrainError, CheckpointError, CommandError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as exc:  # disk full, quota, read-only folder: nothing partial is left under a final name
-        print(f"error: cannot write {describe_os_error(exc)}", file=sys.stderr)
-        return EXIT_FAILED
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-
-
-def parse_frames(text: str) -> tuple[int, int]:
-    """``"168:170"`` -> (168, 170): both ends included."""
-    first, sep, last = text.partition(":")
-    try:
-        a, b = int(first), int(last)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected FIRST:LAST frame ids such as 168:170, got {text!r}") from None
-    if not sep or a < 0 or b < a:
-        raise argparse.ArgumentTypeError(f"expected FIRST:LAST with 0 <= FIRST <= LAST, got {text!r}")
-    return a, b
+    # A missing input file is bad input; other OS errors are exit 1 (base.cli.run_guarded).
+    return (ShardError, TrainError, CheckpointError, FileNotFoundError)

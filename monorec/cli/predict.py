@@ -6,7 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from monorec.cli.common import CommandError, add_checkpoint_options, load_model, loader_workers
+from base.cli import CommandError
+from monorec.cli.common import add_checkpoint_options, load_model, loader_workers
 
 DEPTH_NPY, DEPTH_PNG = "{frame:06d}_depth.npy", "{frame:06d}_depth.png"
 MASK_NPY, MASK_PNG = "{frame:06d}_mask.npy", "{frame:06d}_mask.png"

@@ -23,14 +23,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from base.config import to_plain
+from base.files import atomic_path
 from monorec import checkpoints
 from monorec.checkpoints import PART_PREFIX
-from monorec.config import to_plain
-from monorec.files import atomic_path
 from monorec.metrics import MAX_DEPTH
 from monorec.training.config import TrainConfig
 from monorec.training.stages import STAGES
-from monorec.training.write_errors import naming
 
 RESUME_KEYS = ("scheduler", "step", "batch_in_epoch", "rng", "grad_scaler")
 OFFICIAL_MODULE = {"depth": "depth", "mask": "att"}  # freeze_module names of the official model
@@ -128,15 +127,14 @@ def save(
     Raises:
         OSError: the write failed (e.g. disk full), naming ``path``; no temporary file is left.
     """
-    with naming(path):
-        return checkpoints.save_checkpoint(
-            path, model, epoch=epoch, optimizer=optimizer, monitor_best=monitor_best, config=config, extra=extra
-        )
+    return checkpoints.save_checkpoint(
+        path, model, epoch=epoch, optimizer=optimizer, monitor_best=monitor_best, config=config, extra=extra
+    )
 
 
 def copy(source: Path, target: Path) -> Path:
     """Copy a checkpoint file atomically (``model_best.pth`` from the epoch's checkpoint)."""
-    with naming(target), atomic_path(target) as tmp:
+    with atomic_path(target) as tmp:
         shutil.copyfile(source, tmp)
     return Path(target)
 

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
-from monorec.config import RuntimeConfig, load_config, section, setting
+from base.config import load_config, section, setting
+from monorec.config import RuntimeConfig
 
 # ------------------------------------------------------ training (monorec train)
 
@@ -183,5 +184,5 @@ class TrainConfig:
 
 
 def load_train_config(path: Union[str, Path, None] = None, overrides: Sequence[str] = ()) -> TrainConfig:
-    """Load a training YAML file (or only defaults) and ``--set`` overrides (see :func:`monorec.config.load_config`)."""
+    """Load a training YAML file (or only defaults) and ``--set`` overrides (see :func:`base.config.load_config`)."""
     return load_config(TrainConfig, path, overrides)

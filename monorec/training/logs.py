@@ -15,8 +15,7 @@ import sys
 from pathlib import Path
 from typing import Iterable, Mapping, Optional
 
-from monorec.files import atomic_path
-from monorec.training.write_errors import naming
+from base.files import atomic_path, named_os_errors
 
 EPOCHS_CSV = "metrics.csv"
 STEPS_CSV = "steps.csv"
@@ -66,7 +65,7 @@ class CsvLog:
             return
         size = self.path.stat().st_size
         try:
-            with naming(self.path), open(self.path, "a", newline="") as handle:
+            with named_os_errors(self.path), open(self.path, "a", newline="") as handle:
                 csv.DictWriter(handle, self.columns, restval="").writerow(text)
         except OSError:
             with contextlib.suppress(OSError), open(self.path, "r+") as handle:
@@ -74,7 +73,7 @@ class CsvLog:
             raise
 
     def _rewrite(self) -> None:
-        with naming(self.path), atomic_path(self.path) as tmp, open(tmp, "w", newline="") as handle:
+        with atomic_path(self.path) as tmp, open(tmp, "w", newline="") as handle:
             writer = csv.DictWriter(handle, self.columns, restval="")
             writer.writeheader()
             writer.writerows(self.rows)

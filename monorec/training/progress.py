@@ -1,10 +1,10 @@
-"""Training progress: the shared bar (:mod:`monorec.progress`) with the loss and samples/s."""
+"""Training progress: the shared bar (:mod:`base.progress`) with the loss and samples/s."""
 
 from __future__ import annotations
 
 from typing import Optional
 
-from monorec.progress import Progress
+from base.progress import Progress
 
 
 class EpochProgress(Progress):
@@ -15,7 +15,7 @@ class EpochProgress(Progress):
     Args:
         label: e.g. ``"epoch 3/70"``.
         total: steps in the epoch.
-        **options: those of :class:`monorec.progress.Progress`; ``done`` is
+        **options: those of :class:`base.progress.Progress`; ``done`` is
             the steps already done (a resumed epoch), and the ETA goes by the
             steps of this session only, which started further on.
     """

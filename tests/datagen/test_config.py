@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
+from base.config import ConfigError, config_hash, describe_schema, dump_yaml, markdown_reference, parse_override
 from datagen.config import PipelineConfig, load_pipeline_config
-from monorec.config import ConfigError, config_hash, describe_schema, dump_yaml, markdown_reference, parse_override
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

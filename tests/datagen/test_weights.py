@@ -7,7 +7,8 @@ import torch
 from torchvision.models import VGG16_Weights
 from torchvision.models.detection import MaskRCNN_ResNet50_FPN_Weights
 
-from datagen.cli.common import EXIT_BAD_INPUT, run_guarded
+from base.cli import EXIT_BAD_INPUT, run_guarded
+from datagen.cli.common import BAD_INPUT
 from datagen.config import load_pipeline_config
 from datagen.errors import DatasetError
 from datagen.weights import (
@@ -82,7 +83,7 @@ def test_cli_exit_code(hub):
     def command(args):
         resolve_weights(MASKRCNN_COCO)
 
-    assert run_guarded(command, None) == EXIT_BAD_INPUT
+    assert run_guarded(command, None, bad_input=BAD_INPUT) == EXIT_BAD_INPUT
 
 
 def test_load_state_dict_and_errors(tmp_path):

@@ -154,8 +154,8 @@ def to_schema_1(src: Path, dst: Path) -> Path:
     """
     import h5py
 
+    from base.files import sha256_file
     from monorec import data as contract
-    from monorec.files import sha256_file
 
     manifest = json.loads((src / contract.MANIFEST_NAME).read_text())
     layout = manifest["layout"]

@@ -1,4 +1,4 @@
-"""Fixtures of the monorec tests: synthetic shards with and without masks (64 x 128), a fake clock."""
+"""Fixtures of the monorec tests: synthetic shards with and without masks (64 x 128)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,6 @@ from pathlib import Path
 
 import pytest
 from helpers import train_fakes
-
-import monorec.progress
 
 
 @pytest.fixture(scope="session")
@@ -45,21 +43,3 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
-
-
-class FakeClock:
-    """Stands in for the ``time`` module of :mod:`monorec.progress`: ``monotonic`` is what a test sets."""
-
-    def __init__(self, now: float = 100.0):
-        self.now = now
-
-    def monotonic(self) -> float:
-        return self.now
-
-
-@pytest.fixture
-def clock(monkeypatch) -> FakeClock:
-    """The progress displays' clock, moved by hand (``clock.now += 2``): exact rates and ETAs."""
-    fake = FakeClock()
-    monkeypatch.setattr(monorec.progress, "time", fake)
-    return fake

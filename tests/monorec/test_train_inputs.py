@@ -16,13 +16,13 @@ from helpers import train_fakes
 from helpers.shard_fakes import fake_dataset, write_depth
 from helpers.train_fakes import CONFIGS, SMOKE, stage_config
 
+from base.files import TEMP_FILE
 from datagen.config import load_pipeline_config
 from datagen.masks import outputs
 from datagen.shards import build_shards
 from monorec import data as contract
 from monorec.cli import main
 from monorec.data import ShardDataset, ShardError, default_loader_workers
-from monorec.files import TEMP_FILE
 from monorec.train import TrainError, open_datasets, train
 from monorec.training import checkpointing
 from monorec.training.config import TrainDataConfig

@@ -10,7 +10,7 @@ import time
 from helpers.dask_helpers import POLL_S, FinalNameWatch, kill_group, start_session
 from wf_support import SEQ, TOY_RUN, output_files
 
-from monorec.files import temp_path_for
+from base.files import temp_path_for
 from workflows.cache import read_manifest
 
 RUN_TIMEOUT_S = 180

@@ -18,7 +18,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from monorec.config import load_config, section, setting
+from base.config import load_config, section, setting
 from workflows.context import Resource, RunContext
 from workflows.fingerprint import files_fingerprint
 

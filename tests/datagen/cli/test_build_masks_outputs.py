@@ -239,7 +239,10 @@ def test_a_full_disk_exits_1_naming_the_file_and_a_rerun_gives_the_same_bytes(sm
         assert "Traceback" not in proc.stderr
         # errno and the file: in a failed task's line, or in the command's one error line
         where = re.escape(str(out))
-        named = rf"\[Errno 28\] No space left on device: '{where}/|cannot write {where}/\S+: \[Errno 28\]"
+        named = (
+            rf"\[Errno 28\] No space left on device: '{where}/"
+            rf"|cannot write {where}/\S+: No space left on device \(errno 28, ENOSPC\)"
+        )
         assert re.search(named, text), text
         _no_partial_files(out)
         if grow is not None:

@@ -15,9 +15,9 @@ import pytest
 from helpers.shard_fakes import fake_dataset, write_masks
 from PIL import Image
 
+from base.files import TEMP_FILE, sha256_file
 from datagen.cli import main
 from monorec import data as contract
-from monorec.files import TEMP_FILE, sha256_file
 
 TINY = ["--set", "data.target_size=[32,64]"]
 

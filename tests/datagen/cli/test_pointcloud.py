@@ -14,12 +14,12 @@ import pytest
 from helpers.cloud_checks import read_points
 from helpers.mask_cli import CONFIG, SMALL
 
+from base.files import TEMP_FILE, sha256_file
 from datagen.cli import main
 from datagen.cloud.record import read_record
 from datagen.masks import outputs
 from datagen.masks.out_lock import hold_out_lock
 from datagen.masks.run_config import record_config, recorded_config, run_config_path
-from monorec.files import TEMP_FILE, sha256_file
 
 
 @pytest.fixture

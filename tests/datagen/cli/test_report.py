@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import shutil
 
+from base.files import sha256_file
 from datagen.cli import main
 from datagen.masks.out_lock import hold_out_lock
-from monorec.files import sha256_file
 
 
 def test_build_masks_writes_the_report_and_its_config(small_masks):

@@ -1,8 +1,8 @@
 """The config recorded in OUT (datagen/masks/run_config.py)."""
 
+from base.config import config_hash
 from datagen.config import load_pipeline_config
 from datagen.masks.run_config import record_config, recorded_config, run_config_path
-from monorec.config import config_hash
 
 
 def test_recorded_config_loads_back_to_the_same_hash(tmp_path):

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from base.config import config_hash
 from datagen.cloud.record import RECORD_SCHEMA_VERSION, record_path
 from datagen.config import load_pipeline_config
 from datagen.masks import outputs
@@ -23,7 +24,6 @@ from datagen.report.contents import MAX_THUMBNAILS, evenly_spaced, read_contents
 from datagen.report.html_page import finish_run, render_page, write_report
 from datagen.stages.types import InstanceRecord, MatchResult
 from monorec.cloud_preview import write_preview
-from monorec.config import config_hash
 
 SECTIONS = ["run", "config", "stages", "decisions", "evaluation", "pointcloud", "previews"]
 EMBEDDED = ("script", "link", "iframe", "object", "embed")  # nothing that could fetch or run anything

@@ -11,10 +11,10 @@ from helpers.fakes import write_kitti
 from helpers.shard_fakes import fake_dataset, write_masks
 from PIL import Image
 
+from base.files import sha256_file
 from datagen.config import load_pipeline_config
 from datagen.shards import ShardBuildError, build_shards, plan_build, run_plan, shard_task
 from monorec import data as contract
-from monorec.files import sha256_file
 from workflows import ClusterOptions
 
 TINY = ["data.target_size=[32,64]", "shards.samples_per_shard=2"]

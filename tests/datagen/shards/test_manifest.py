@@ -6,11 +6,11 @@ import json
 
 import pytest
 
+from base.config import to_plain
 from datagen.config import load_pipeline_config
 from datagen.shards.layout import ShardLayout
 from datagen.shards.manifest import SampleRecord, ShardRecord, build_manifest, write_manifest
 from monorec import data as contract
-from monorec.config import to_plain
 
 LAYOUT = ShardLayout((8, 16), (-1, 1), 1, stereo=False, masks=False, sparse_depth=False, gt_depth=False)
 

@@ -9,12 +9,12 @@ rounds to the nearest pixel and the expected counts are exact).
 import numpy as np
 import pytest
 
+from base.config import ConfigError
 from datagen.config import load_pipeline_config
 from datagen.stages.moving_votes import instance_votes
 from datagen.stages.silhouette import silhouette_leave
 from datagen.stages.types import DepthMaps, Instances
 from datagen.stages.views import KeyframeViews
-from monorec.config import ConfigError
 
 H, W = 64, 160
 FOCAL = 100.0

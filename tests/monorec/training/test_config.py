@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from base.config import ConfigError, describe_schema, markdown_reference
 from datagen.config import PipelineConfig, load_pipeline_config
-from monorec.config import ConfigError, describe_schema, markdown_reference
 from monorec.training.config import TRAIN_STAGES, TrainConfig, load_train_config
 
 ROOT = Path(__file__).resolve().parents[3]

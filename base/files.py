@@ -49,26 +49,57 @@ def atomic_path(final: PathLike, suffix: Optional[str] = None) -> Iterator[Path]
 
     Raises:
         FileNotFoundError: the block did not create the file.
-        OSError: a write failed (a full disk); an error that names no file is
-            raised again naming ``final``, so that every message has a path.
+        OSError: a write failed (a full disk); an error that names no file or
+            the temporary one is raised again naming ``final``
+            (:func:`named_os_errors`), so that every message has the user's path.
     """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_path_for(final, suffix)
     try:
-        yield tmp
-        if not tmp.is_file():
-            raise FileNotFoundError(f"the writer did not create {tmp} (it must write exactly the path it is given)")
-        _fsync_path(tmp, os.O_RDONLY)
-        os.replace(tmp, final)
-        _fsync_path(final.parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    except OSError as exc:
-        if exc.filename is None and exc.errno is not None:
-            raise OSError(exc.errno, exc.strerror or str(exc), str(final)) from exc
-        raise
+        with named_os_errors(final):
+            yield tmp
+            if not tmp.is_file():
+                raise FileNotFoundError(f"the writer did not create {tmp} (it must write exactly the path it is given)")
+            _fsync_path(tmp, os.O_RDONLY)
+            os.replace(tmp, final)
+            _fsync_path(final.parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def os_error_in(exc: BaseException) -> Optional[OSError]:
+    """``exc`` if it is an OSError with an errno, else the first such among its causes and contexts."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, OSError) and exc.errno is not None:
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+@contextlib.contextmanager
+def named_os_errors(final: PathLike) -> Iterator[None]:
+    """Make an OS error of the block name ``final``, the file the user knows.
+
+    A full disk often surfaces with no file name (ENOSPC at fsync), with the
+    hidden temporary name, or wrapped in a library's own exception (torch's
+    writer raises a ``RuntimeError`` from it). Such an error is raised again
+    as ``OSError(errno, strerror, final)``; an OSError that names another
+    file (an input the block read) and every other exception pass unchanged.
+    """
+    try:
+        yield
+    except Exception as exc:
+        cause = os_error_in(exc)
+        if cause is None:
+            raise
+        named = cause.filename is not None and not TEMP_FILE.match(Path(os.fsdecode(cause.filename)).name)
+        if named and cause is exc:
+            raise
+        raise OSError(cause.errno, cause.strerror or str(cause), str(cause.filename if named else final)) from exc
 
 
 def write_bytes_atomic(final: PathLike, data: bytes) -> Path:

@@ -1,4 +1,4 @@
-"""monorec.files: atomic writes (hidden temporary, fsync, rename, cleanup, umask mode) and hashing."""
+"""base.files: atomic writes (hidden temporary, fsync, rename, cleanup, umask mode) and hashing."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monorec.files import TEMP_FILE, atomic_path, remove_temp_files, sha256_file, temp_path_for, write_text_atomic
+from base.files import TEMP_FILE, atomic_path, remove_temp_files, sha256_file, temp_path_for, write_text_atomic
 
 
 def test_temp_names_are_hidden_keep_the_suffix_and_match_cleanup():
@@ -44,7 +44,7 @@ def test_atomic_path_writes_through_numpy_and_cleans_up_on_error(tmp_path):
 WRITE_FOREVER = """
 import os, sys
 from pathlib import Path
-from monorec.files import write_bytes_atomic
+from base.files import write_bytes_atomic
 payload = os.urandom(1 << 20)
 while True:
     write_bytes_atomic(Path(sys.argv[1]), payload)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from monorec.progress import LOG_INTERVAL_S, Progress, eta_text, render_bar
+from base.progress import LOG_INTERVAL_S, Progress, eta_text, render_bar
 
 
 class FakeTTY(io.StringIO):
