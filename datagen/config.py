@@ -13,8 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
-from base.config import load_config, section, setting
-from monorec.config import CostVolumeConfig, RuntimeConfig
+from base import load_config, section, setting
+from monorec import CostVolumeConfig, RuntimeConfig
 
 # --------------------------------------------------------------------------- data
 

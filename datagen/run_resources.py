@@ -13,8 +13,7 @@ from pathlib import Path
 from typing import Any, Sequence, Union
 
 from datagen.readers import SequenceReader, open_sequence
-from workflows.context import Resource, RunContext
-from workflows.fingerprint import files_fingerprint
+from workflows import Resource, RunContext, files_fingerprint
 
 READER = "reader"
 

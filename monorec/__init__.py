@@ -1,44 +1,45 @@
 """MonoRec model library: geometry, SSIM cost volume, network, checkpoints, metrics.
 
-The public names below are imported on first use, so ``import monorec.config``
-(the CLI's configuration) does not pay for torch and torchvision.
+``__all__`` lists what other packages import from it (docs/design.md); each
+name is imported on first use (:mod:`base.exports`), so importing the
+package, or the shard contract ``monorec.shard_format``, does not pay for torch.
 """
 
 from __future__ import annotations
 
-import importlib
+from base import lazy_exports
 
 _EXPORTS = {
-    "MonoRecModel": "monorec.model",
-    "Mode": "monorec.model",
-    "CostVolume": "monorec.cost_volume",
+    "OFFICIAL_CONFIG_GLOBALS": "monorec.checkpoints",
+    "add_cloud_options": "monorec.cli.cloud_options",
+    "cloud_options_from_args": "monorec.cli.cloud_options",
+    "render_preview": "monorec.cloud_preview",
+    "write_preview": "monorec.cloud_preview",
+    "CostVolumeConfig": "monorec.config",
+    "RuntimeConfig": "monorec.config",
     "compute_cost_volume": "monorec.cost_volume",
     "cost_volume_depths": "monorec.cost_volume",
-    "select_frames": "monorec.cost_volume",
+    "ShardDataset": "monorec.data",
+    "ShardError": "monorec.data",
+    "frame_offsets": "monorec.frames",
     "backproject": "monorec.geometry",
+    "normalize_pixels": "monorec.geometry",
     "project": "monorec.geometry",
     "relative_pose": "monorec.geometry",
-    "stereo_pose": "monorec.geometry",
     "warp_frame": "monorec.geometry",
-    "warp_frame_to_depths": "monorec.geometry",
-    "ssim_error": "monorec.ssim",
-    "load_checkpoint": "monorec.checkpoints",
-    "load_into": "monorec.checkpoints",
+    "Mode": "monorec.model",
+    "MonoRecModel": "monorec.model",
     "model_from_checkpoint": "monorec.model",
-    "save_checkpoint": "monorec.checkpoints",
-    "depth_metrics": "monorec.metrics",
-    "mask_metrics": "monorec.metrics",
+    "PlyWriter": "monorec.ply",
+    "read_ply": "monorec.ply",
+    "CloudOptions": "monorec.pointcloud",
+    "drop_points": "monorec.pointcloud",
+    "keep_pixels": "monorec.pointcloud",
+    "world_points": "monorec.pointcloud",
+    "image_crc32": "monorec.shard_format",
+    "sample_checksum": "monorec.shard_format",
+    "shard_format": "monorec.shard_format",
+    "ssim_error": "monorec.ssim",
 }
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'monorec' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

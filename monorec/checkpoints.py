@@ -27,7 +27,7 @@ from typing import Any, Iterable, Literal
 import torch
 from torch import nn
 
-from base.files import atomic_path
+from base import atomic_path
 
 Part = Literal["all", "depth", "mask"]
 PART_PREFIX = {"depth": "depth_module.", "mask": "att_module."}  # state-dict prefixes of the two modules

@@ -26,7 +26,7 @@ from typing import Sequence, Union
 import numpy as np
 from PIL import Image, ImageDraw
 
-from base.files import write_bytes_atomic
+from base import write_bytes_atomic
 
 PANEL = 640  # pixels: side of the top-down panel, width of the behind panel
 BEHIND_HEIGHT = PANEL  # pixels

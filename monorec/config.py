@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from base.config import setting
+from base import setting
 
 
 @dataclass(frozen=True)

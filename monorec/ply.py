@@ -34,7 +34,7 @@ from typing import Optional, Union
 
 import numpy as np
 
-from base.files import atomic_path, temp_path_for
+from base import atomic_path, temp_path_for
 
 PLY_VERSION = 1
 VERTEX = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])

@@ -21,8 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import Subset
 
-from base.config import dump_yaml
-from base.files import write_text_atomic
+from base import dump_yaml, write_text_atomic
 from monorec.data import (
     MVOBJ_IGNORE,
     MVOBJ_MASK,

@@ -5,6 +5,8 @@
   imports no project package, ``monorec`` neither ``datagen`` nor ``workflows``, ``workflows``
   neither ``datagen`` nor ``monorec``.
 * No module of the packages over 450 lines; ``os.replace`` in one module only.
+* Another package is imported only through its top level, by the names its ``__all__``
+  lists; each top-level ``__all__`` is exactly what code outside the package imports from it.
 * No public class name defined in two modules.
 * Files cited in code and docs exist in the repository.
 """
@@ -12,6 +14,7 @@
 from __future__ import annotations
 
 import ast
+import importlib
 import re
 from collections import defaultdict
 from pathlib import Path
@@ -95,6 +98,51 @@ def test_workflows_imports_neither_datagen_nor_monorec():
 def test_base_imports_no_project_package():
     bad = sorted((m, i) for m, deps in GRAPH.items() if _package(m) == "base" for i in deps if _package(i) != "base")
     assert not bad
+
+
+def _top_level_imports(folders) -> list[tuple[str, str, str, str]]:
+    """``(file, importing package, imported module, name)`` of every ``from X import name`` of a project package."""
+    found = []
+    for folder in folders:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            own = path.relative_to(ROOT).parts[0]
+            for node in ast.walk(ast.parse(path.read_text(), str(path))):
+                if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    if _package(node.module) in PACKAGES and _package(node.module) != own:
+                        found += [(str(path.relative_to(ROOT)), own, node.module, a.name) for a in node.names]
+                elif isinstance(node, ast.Import):
+                    found += [
+                        (str(path.relative_to(ROOT)), own, a.name, "")
+                        for a in node.names
+                        if _package(a.name) in PACKAGES and _package(a.name) != own
+                    ]
+    return found
+
+
+PRODUCT_IMPORTS = _top_level_imports(PACKAGES)
+OUTSIDE_IMPORTS = _top_level_imports(("tests", "benchmarks", "docs"))
+
+
+def test_other_packages_are_imported_through_their_top_level_and_all():
+    public = {pkg: set(importlib.import_module(pkg).__all__) for pkg in PACKAGES}
+    bad = [
+        (file, module, name)
+        for file, _, module, name in PRODUCT_IMPORTS
+        if module != _package(module) or name not in public[module]
+    ]
+    assert not bad
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_each_top_level_all_is_what_other_code_imports(pkg):
+    # Tests and benchmarks may reach into submodules; what they import from the top level counts too.
+    module = importlib.import_module(pkg)
+    submodules = {p.stem for p in (ROOT / pkg).glob("*.py")} | {p.name for p in (ROOT / pkg).iterdir() if p.is_dir()}
+    used = {name for _, _, mod, name in PRODUCT_IMPORTS if mod == pkg}
+    used |= {name for _, _, mod, name in OUTSIDE_IMPORTS if mod == pkg and name not in submodules}
+    assert set(getattr(module, "__all__", [])) == used
+    for name in used:
+        getattr(module, name)  # each name resolves
 
 
 def test_no_import_cycle():

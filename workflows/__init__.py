@@ -15,20 +15,51 @@ per-process resources, such as dataset readers, through
 :class:`workflows.context.Resource`.
 """
 
-from workflows.cluster import ClusterError, ClusterOptions, TLSFiles
-from workflows.context import RunContext
-from workflows.engine import RunOptions, run_stages
-from workflows.plan import RunPlan, SequencePlan
-from workflows.report import RunReport
+from __future__ import annotations
 
-__all__ = [
-    "ClusterError",
-    "ClusterOptions",
-    "RunContext",
-    "RunOptions",
-    "RunPlan",
-    "RunReport",
-    "SequencePlan",
-    "TLSFiles",
-    "run_stages",
-]
+from base import lazy_exports
+
+_EXPORTS = {
+    "CorruptCacheEntry": "workflows.cache",
+    "load_verified": "workflows.cache",
+    "remove_entry": "workflows.cache",
+    "verify_entry": "workflows.cache",
+    "work_dir_lock": "workflows.cache",
+    "add_cluster_options": "workflows.cli_options",
+    "cluster_from_args": "workflows.cli_options",
+    "run_options_from_args": "workflows.cli_options",
+    "ClusterOptions": "workflows.cluster",
+    "Resource": "workflows.context",
+    "RunContext": "workflows.context",
+    "DEFAULT_WORK_DIR": "workflows.engine",
+    "RunHooks": "workflows.engine",
+    "RunOptions": "workflows.engine",
+    "check_options": "workflows.engine",
+    "run_stages": "workflows.engine",
+    "WorkDirBusy": "workflows.errors",
+    "WorkflowError": "workflows.errors",
+    "files_fingerprint": "workflows.fingerprint",
+    "Task": "workflows.graph",
+    "TaskGraph": "workflows.graph",
+    "build_graph": "workflows.graph",
+    "exclusive_lock": "workflows.locks",
+    "RunPlan": "workflows.plan",
+    "SequencePlan": "workflows.plan",
+    "REPORT_NAME": "workflows.report",
+    "RunReport": "workflows.report",
+    "SEQUENCE_SCOPE": "workflows.stage",
+    "StageInput": "workflows.stage",
+    "StageSpec": "workflows.stage",
+    "CACHED": "workflows.status",
+    "CANCELLED": "workflows.status",
+    "COMPUTED": "workflows.status",
+    "FAILED": "workflows.status",
+    "OK_STATES": "workflows.status",
+    "PENDING": "workflows.status",
+    "SKIPPED": "workflows.status",
+    "Outcome": "workflows.task_runner",
+    "TaskCall": "workflows.task_runner",
+    "execute_task": "workflows.task_runner",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

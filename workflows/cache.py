@@ -41,8 +41,7 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Iterator, Optional, Sequence
 
-from base.config import config_hash
-from base.files import TEMP_TAG, sha256_file, write_bytes_atomic
+from base import TEMP_TAG, config_hash, sha256_file, write_bytes_atomic
 from workflows.errors import WorkDirBusy
 from workflows.locks import exclusive_lock
 

@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Hashable, Iterator, Mapping, Optional, Union
 
-from base.config import config_hash
-from base.files import atomic_path
+from base import atomic_path, config_hash
 from workflows import worker_state
 from workflows.cache import stage_digest
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence, TextIO
 
-from base.files import remove_temp_files
+from base import remove_temp_files
 from workflows.cache import partial_path, remove_entry, work_dir_lock
 from workflows.cluster import ClusterOptions, connect
 from workflows.context import RunContext

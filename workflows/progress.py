@@ -14,7 +14,7 @@ import threading
 import time
 from typing import Mapping, Optional, TextIO
 
-from base.progress import BAR_WIDTH, LABEL_WIDTH, LOG_INTERVAL_S, eta_text, render_bar, stream_is_tty
+from base import BAR_WIDTH, LABEL_WIDTH, LOG_INTERVAL_S, eta_text, render_bar, stream_is_tty
 from workflows.report import RunReport
 from workflows.status import CACHED, COMPUTED, FAILED
 from workflows.task_runner import Outcome

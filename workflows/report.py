@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Optional
 
-from base.files import write_json_atomic
+from base import write_json_atomic
 from workflows.cache import MANIFEST_NAME
 from workflows.status import CACHED, CANCELLED, COMPUTED, FAILED, SKIPPED
 from workflows.task_runner import Outcome

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Optional
 
-from base.files import atomic_path, sha256_file
+from base import atomic_path, sha256_file
 from workflows.cache import CorruptCacheEntry, is_cached, load_verified, partial_path, read_checksum, write_checksum
 from workflows.graph import Dep, Task, TaskId
 from workflows.stage import SEQUENCE_SCOPE, StageSpec

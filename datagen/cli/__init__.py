@@ -11,7 +11,7 @@ import importlib
 import sys
 from typing import Optional, Sequence
 
-from base.cli import run_guarded
+from base import run_guarded
 from datagen.cli.common import BAD_INPUT
 
 # Subcommand -> its module, in help order. main() imports only the one it runs, so a

@@ -21,8 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from base.cli import EXIT_FAILED, CommandError, describe_os_error, parse_frames
-from base.config import config_hash
+from base import EXIT_FAILED, CommandError, config_hash, describe_os_error, parse_frames
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.masks import outputs
 from datagen.masks.checks import check_all
@@ -37,11 +36,18 @@ from datagen.readers import open_sequences
 from datagen.readers.names import check_sequence_name
 from datagen.report.html_page import finish_run
 from datagen.run_resources import run_context
-from workflows import RunPlan, run_stages
-from workflows.cli_options import add_cluster_options, cluster_from_args, run_options_from_args
-from workflows.engine import RunHooks, check_options
-from workflows.plan import SequencePlan
-from workflows.status import FAILED, SKIPPED
+from workflows import (
+    FAILED,
+    SKIPPED,
+    RunHooks,
+    RunPlan,
+    SequencePlan,
+    add_cluster_options,
+    check_options,
+    cluster_from_args,
+    run_options_from_args,
+    run_stages,
+)
 
 DEVICES = ("auto", "cpu", "cuda")
 # Device files a GPU driver provides: without any of them torch cannot see a GPU (no torch import needed).

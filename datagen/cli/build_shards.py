@@ -16,12 +16,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from base.cli import EXIT_FAILED, CommandError, describe_os_error
+from base import EXIT_FAILED, CommandError, describe_os_error
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.shards import BuildSummary, ShardBuildError, plan_build, run_plan
 from datagen.shards.pipeline import STAGE
-from workflows.cli_options import add_cluster_options, cluster_from_args
-from workflows.report import REPORT_NAME
+from workflows import REPORT_NAME, add_cluster_options, cluster_from_args
 
 BYTES_PER_MB = 1e6
 

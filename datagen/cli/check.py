@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from base.progress import Progress
+from base import Progress
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.readers import SequenceInfo, open_sequences
 from datagen.readers.decode_check import DecodedFiles, decode_sequence, files_to_decode

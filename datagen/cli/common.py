@@ -8,7 +8,7 @@ from typing import Optional
 
 from datagen.config import PipelineConfig, load_pipeline_config
 from datagen.errors import DatasetError
-from workflows.errors import WorkflowError
+from workflows import WorkflowError
 
 
 def add_config_options(parser: argparse.ArgumentParser, default: Optional[str] = None) -> None:

@@ -12,7 +12,7 @@ import argparse
 import time
 from pathlib import Path
 
-from base.cli import CommandError
+from base import CommandError
 from datagen.cli import check, demo_masks, demo_shards, synth
 from datagen.cli.common import config_from_args
 from datagen.readers import open_sequences

@@ -21,7 +21,7 @@ def run_step(step: int, dataset: Path, out: Path, config: Path, overrides: Seque
     Raises:
         CommandError: build-masks failed (its messages are already printed).
     """
-    from base.cli import CommandError
+    from base import CommandError
     from datagen.cli import build_masks, build_parser
 
     masks = out / "masks"

@@ -28,7 +28,7 @@ def run_step(step: int, dataset: Path, out: Path, cfg: PipelineConfig, sequence:
     import torch
     from torch.utils.data import DataLoader
 
-    from monorec.data import ShardDataset
+    from monorec import ShardDataset
 
     use = masks_if_complete(dataset, sequence, cfg, masks)
     print(f"[{step}] shards" + ("" if use else f" (no masks in {masks} yet: built as with --no-masks)"))

@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import CommandError
-from base.files import write_bytes_atomic
+from base import CommandError, write_bytes_atomic
 from datagen.masks.evaluation import GroundTruthError, evaluate_masks, format_table
 from datagen.masks.outputs import canonical_json
 

@@ -14,9 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from base.cli import CommandError
-from base.config import config_hash
-from base.progress import Progress
+from base import CommandError, Progress, config_hash
 from datagen.cli.build_masks import DEVICES, resolve_device
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.cloud.fusion import CloudError, CloudResult, cloud_frames, fuse_sequence
@@ -29,9 +27,7 @@ from datagen.masks.run_config import recorded_config, run_config_path
 from datagen.masks.summary import read_summary
 from datagen.readers import open_sequences
 from datagen.report.html_page import write_report
-from monorec.cli.cloud_options import add_cloud_options, cloud_options_from_args
-from monorec.cloud_preview import render_preview, write_preview
-from monorec.ply import read_ply
+from monorec import add_cloud_options, cloud_options_from_args, read_ply, render_preview, write_preview
 
 
 def register(sub: argparse._SubParsersAction) -> None:

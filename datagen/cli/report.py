@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import CommandError
+from base import CommandError
 from datagen.masks.evaluation import GroundTruthError
 from datagen.masks.out_lock import hold_out_lock
 from datagen.masks.record import record_written

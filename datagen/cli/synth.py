@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import CommandError
-from base.progress import Progress
+from base import CommandError, Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import EXIT_FAILED, CommandError
-from base.progress import Progress
+from base import EXIT_FAILED, CommandError, Progress
 from datagen.shards import VerifyReport, verify_shards
-from monorec.data import ShardError
+from monorec import ShardError
 
 MAX_LISTED = 50  # bad samples printed; the rest are counted
 

@@ -22,8 +22,7 @@ import torch
 
 from datagen.cloud.static_depth import DepthCounts, StaticDepth
 from datagen.masks import outputs
-from monorec.ply import PlyWriter
-from monorec.pointcloud import CloudOptions, drop_points, keep_pixels, world_points
+from monorec import CloudOptions, PlyWriter, drop_points, keep_pixels, world_points
 
 Progress = Callable[[int, int], None]  # (frames done, points written)
 

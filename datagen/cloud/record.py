@@ -14,12 +14,12 @@ import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Optional
 
-from base.files import write_text_atomic
+from base import write_text_atomic
 from datagen.masks.outputs import canonical_json, read_json
 
 if TYPE_CHECKING:  # types only: the report reads this record and must not load torch for it
     from datagen.cloud.fusion import CloudResult
-    from monorec.pointcloud import CloudOptions
+    from monorec import CloudOptions
 
 RECORD_NAME = "pointcloud.json"
 RECORD_SCHEMA_VERSION = 1

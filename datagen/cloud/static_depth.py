@@ -24,14 +24,24 @@ from datagen.masks.pipeline import mask_specs
 from datagen.masks.stage_results import load_depth
 from datagen.run_resources import run_context
 from datagen.stages.types import DepthMaps
-from workflows.cache import CorruptCacheEntry, remove_entry, verify_entry, work_dir_lock
-from workflows.engine import DEFAULT_WORK_DIR
-from workflows.fingerprint import files_fingerprint
-from workflows.graph import Task, build_graph
-from workflows.plan import RunPlan, SequencePlan
-from workflows.stage import StageSpec
-from workflows.status import CACHED, FAILED, PENDING
-from workflows.task_runner import TaskCall, execute_task
+from workflows import (
+    CACHED,
+    DEFAULT_WORK_DIR,
+    FAILED,
+    PENDING,
+    CorruptCacheEntry,
+    RunPlan,
+    SequencePlan,
+    StageSpec,
+    Task,
+    TaskCall,
+    build_graph,
+    execute_task,
+    files_fingerprint,
+    remove_entry,
+    verify_entry,
+    work_dir_lock,
+)
 
 DEPTH_STAGE = "depth"
 

@@ -25,7 +25,7 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
-from base.config import config_hash
+from base import config_hash
 from datagen.config import PipelineConfig
 from datagen.masks import outputs
 from datagen.masks.record import write_files

@@ -15,8 +15,7 @@ import contextlib
 from pathlib import Path
 from typing import Iterator, Union
 
-from workflows.errors import WorkDirBusy
-from workflows.locks import exclusive_lock
+from workflows import WorkDirBusy, exclusive_lock
 
 OUT_LOCK_NAME = ".lock"
 

@@ -27,11 +27,7 @@ from datagen.masks.outputs import PathLike, summary_path
 from datagen.masks.record import PARTIAL, WRITTEN, OutputRecord, RecordCheck, relative_name, write_files
 from datagen.masks.stage_results import load_json
 from datagen.masks.summary import RunSummary, summary_bytes
-from workflows.cache import CorruptCacheEntry, load_verified
-from workflows.engine import RunHooks
-from workflows.graph import TaskGraph
-from workflows.report import RunReport
-from workflows.status import PENDING
+from workflows import PENDING, CorruptCacheEntry, RunHooks, RunReport, TaskGraph, load_verified
 
 SUMMARY_OWNER = ("summary", None, None)
 REPORT_OWNER = ("report", None, None)  # OUT/run-config.yaml and OUT/report.html, rewritten by every run

@@ -36,7 +36,7 @@ from typing import Any, Mapping, Optional, Union
 import cv2
 import numpy as np
 
-from base.files import write_bytes_atomic
+from base import write_bytes_atomic
 from datagen.stages.types import InstanceRecord, MatchResult, TrackMatch
 
 LAYOUT_VERSION = 1

@@ -75,8 +75,8 @@ from datagen.run_resources import sequence_reader
 from datagen.stages.matching import decide_keyframe
 from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence
 from datagen.threads import run_threads
-from monorec.frames import frame_offsets
-from workflows.stage import SEQUENCE_SCOPE, StageInput, StageSpec
+from monorec import frame_offsets
+from workflows import SEQUENCE_SCOPE, StageInput, StageSpec
 
 __all__ = ["STAGES", "backends", "mask_specs", "plan_frames", "thresholds"]
 STAGES = ("instances", "depth", "moving", "match", EXPORT_STAGE, INDEX_STAGE)

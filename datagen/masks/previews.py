@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from datagen.stages.types import DepthMaps, InstanceRecord, Instances, MovingEvidence
-from monorec.config import CostVolumeConfig
+from monorec import CostVolumeConfig
 
 # Inverse-depth range of the colour map (1/m): the cost volume's default.
 DEFAULT_INV_DEPTH_RANGE: tuple[float, float] = tuple(CostVolumeConfig().inv_depth_min_max)

@@ -42,7 +42,7 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional
 
-from base.files import sha256_file, write_bytes_atomic
+from base import sha256_file, write_bytes_atomic
 from datagen.masks.outputs import LAYOUT_VERSION, PathLike, canonical_json, read_json
 
 RECORD_NAME = "record.json"

@@ -14,8 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-from base.config import config_hash, dump_yaml
-from base.files import write_text_atomic
+from base import config_hash, dump_yaml, write_text_atomic
 from datagen.config import PipelineConfig, load_pipeline_config
 
 RUN_CONFIG_NAME = "run-config.yaml"

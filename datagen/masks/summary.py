@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from base.files import write_bytes_atomic
+from base import write_bytes_atomic
 from datagen.masks.outputs import LAYOUT_VERSION, PathLike, canonical_json, read_json, summary_path
 from datagen.stages.types import MatchResult
 

@@ -20,7 +20,7 @@ from datagen.readers.crop_resize import CropBox, compute_crop_box, crop_resize_i
 from datagen.readers.depth_targets import dvso_inverse_depth, lidar_inverse_depth
 from datagen.readers.image_modes import DECODE_ERRORS, check_colour_mode
 from datagen.readers.poses import path_length
-from monorec.frames import frame_offsets
+from monorec import frame_offsets
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 

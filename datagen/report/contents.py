@@ -24,13 +24,13 @@ from typing import Optional
 
 import numpy as np
 
-from base.files import write_text_atomic
+from base import write_text_atomic
 from datagen.cloud.record import read_record
 from datagen.masks import outputs
 from datagen.masks.evaluation import GT_FORMAT, evaluate_masks
 from datagen.masks.run_config import run_config_path
 from datagen.masks.summary import read_summary
-from workflows.report import REPORT_NAME
+from workflows import REPORT_NAME
 
 MAX_THUMBNAILS = 60
 EVALUATION_NAME = "evaluation.json"  # where `datagen report --gt` saves the figures

@@ -25,7 +25,7 @@ from typing import Iterable, Optional, Sequence
 
 from PIL import Image
 
-from base.files import write_text_atomic
+from base import write_text_atomic
 from datagen.config import PipelineConfig
 from datagen.masks.run_config import record_config
 from datagen.report.contents import DECISIONS, ReportContents, read_contents

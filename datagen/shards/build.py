@@ -22,8 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence, TextIO
 
-from base.config import to_plain
-from base.files import remove_temp_files
+from base import remove_temp_files, to_plain
 from datagen.config import PipelineConfig
 from datagen.masks.outputs import index_mask_path
 from datagen.run_resources import run_context
@@ -32,11 +31,18 @@ from datagen.shards.manifest import SampleRecord, build_manifest, write_manifest
 from datagen.shards.pipeline import STAGE, shard_specs, unit_plan
 from datagen.shards.plan import BuildPlan, ShardBuild, plan_build
 from datagen.shards.shard_task import ShardResult, load_result
-from monorec import data as contract
-from workflows import ClusterOptions, RunOptions, RunReport, run_stages
-from workflows.cache import work_dir_lock
-from workflows.status import CANCELLED, COMPUTED, OK_STATES
-from workflows.task_runner import Outcome
+from monorec import shard_format as contract
+from workflows import (
+    CANCELLED,
+    COMPUTED,
+    OK_STATES,
+    ClusterOptions,
+    Outcome,
+    RunOptions,
+    RunReport,
+    run_stages,
+    work_dir_lock,
+)
 
 
 class ShardBuildError(RuntimeError):

@@ -15,7 +15,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from monorec import data as contract
+from monorec import shard_format as contract
 
 # Per-sample datasets written by every build (name -> dtype); shapes below.
 BASE_DTYPES = {

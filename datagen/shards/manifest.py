@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
-from base.files import write_text_atomic
+from base import write_text_atomic
 from datagen.shards.layout import ShardLayout
-from monorec import data as contract
+from monorec import shard_format as contract
 
 CREATED_BY = "datagen build-shards"
 

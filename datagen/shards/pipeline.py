@@ -34,8 +34,7 @@ from typing import Any, Mapping, Optional
 from datagen.run_resources import sequence_reader
 from datagen.shards.plan import ShardBuild, shard_inputs
 from datagen.shards.shard_task import ShardResult, load_result, run_shard_task, save_result
-from workflows.plan import RunPlan, SequencePlan
-from workflows.stage import StageSpec
+from workflows import RunPlan, SequencePlan, StageSpec
 
 UNITS = "shards"  # the plan's one "sequence": its ids are shard indices
 STAGE = "shards"  # the one stage (``--force shards``)

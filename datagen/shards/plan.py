@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
-from base.config import config_hash
+from base import config_hash
 from datagen.config import DataConfig, PipelineConfig, ShardsConfig
 from datagen.errors import DatasetError
 from datagen.masks.outputs import ignore_path, index_mask_path, mask_path
@@ -29,8 +29,8 @@ from datagen.readers.depth_targets import check_depth_png_header
 from datagen.shards.layout import ShardLayout
 from datagen.shards.masks import check_masks_exist, has_ignore_masks
 from datagen.shards.samples import SampleKey, plan_samples, sample_inputs
-from monorec import data as contract
-from monorec.frames import frame_offsets
+from monorec import frame_offsets
+from monorec import shard_format as contract
 
 
 @dataclass(frozen=True)

@@ -19,14 +19,14 @@ from typing import Callable, Iterator, Optional
 
 import h5py
 
-from base.files import sha256_file
+from base import sha256_file
 from datagen.readers import SequenceReader
 from datagen.shards.manifest import CREATED_BY, SampleRecord, ShardRecord
 from datagen.shards.masks import read_index_mask_or_none
 from datagen.shards.plan import ShardBuild, ShardTask
 from datagen.shards.samples import SampleKey, build_sample
 from datagen.shards.writer import write_shard
-from monorec import data as contract
+from monorec import shard_format as contract
 
 # The per-sample datasets a kept shard's manifest records are read from.
 RECORD_DATASETS = (

@@ -16,9 +16,9 @@ from typing import Callable, Optional, Union
 import h5py
 import numpy as np
 
-from base.files import sha256_file
+from base import sha256_file
 from datagen.shards.samples import sample_checksum
-from monorec import data as contract
+from monorec import shard_format as contract
 
 
 @dataclass(frozen=True)

@@ -15,11 +15,11 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from base.files import atomic_path, sha256_file
+from base import atomic_path, sha256_file
 from datagen.shards.h5_write import create_h5
 from datagen.shards.layout import CHECKSUM_DTYPE, ShardLayout
 from datagen.shards.samples import sample_checksum
-from monorec import data as contract
+from monorec import shard_format as contract
 
 
 @dataclass(frozen=True)

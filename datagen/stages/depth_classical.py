@@ -47,7 +47,7 @@ from datagen.stages.plane_sweep import SweepScores, plane_homographies, ssim_swe
 from datagen.stages.sweep_depth import aggregated_volume, best_step
 from datagen.stages.types import DepthMaps
 from datagen.stages.views import UINT8_MAX, KeyframeViews
-from monorec.config import CostVolumeConfig
+from monorec import CostVolumeConfig
 
 SGBM_DISPARITY_SCALE = 16.0  # OpenCV returns fixed-point disparities * 16
 DISPARITY_MULTIPLE = 16  # numDisparities must be a multiple of this

@@ -36,9 +36,7 @@ from datagen.config import MonoRecDepthConfig
 from datagen.errors import DatasetError
 from datagen.stages.types import DepthMaps
 from datagen.stages.views import KeyframeViews, matrix, network_image
-from monorec.checkpoints import OFFICIAL_CONFIG_GLOBALS
-from monorec.config import CostVolumeConfig
-from monorec.model import model_from_checkpoint
+from monorec import OFFICIAL_CONFIG_GLOBALS, CostVolumeConfig, model_from_checkpoint
 
 Device = Union[str, torch.device]
 CHECKPOINT_KEY = "depth.monorec.checkpoint"

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from datagen.stages.perceptual import PerceptualError
 from datagen.stages.types import DepthMaps
 from datagen.stages.views import KeyframeViews, matrix, unit_image
-from monorec.geometry import warp_frame
+from monorec import warp_frame
 
 Device = Union[str, torch.device]
 TEXTURE_WINDOW = 3  # the SSIM window of the weight-free error

@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from datagen.stages.moving_errors import Device, depth_tensor
 from datagen.stages.types import DepthMaps
 from datagen.stages.views import KeyframeViews, matrix
-from monorec.geometry import backproject, normalize_pixels, project, relative_pose
+from monorec import backproject, normalize_pixels, project, relative_pose
 
 
 def occluded_in_frames(

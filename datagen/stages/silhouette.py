@@ -43,7 +43,7 @@ import torch
 from datagen.config import MovingConfig
 from datagen.stages.types import DepthMaps, Instances
 from datagen.stages.views import KeyframeViews
-from monorec.geometry import project, relative_pose
+from monorec import project, relative_pose
 
 BACKGROUND = 0  # label of pixels that belong to no instance
 OUTSIDE = -1  # label of projections that leave the image

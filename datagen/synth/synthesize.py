@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from base.files import write_text_atomic
+from base import write_text_atomic
 from datagen.readers.depth_targets import encode_dvso, encode_lidar
 from datagen.synth import writer
 from datagen.synth.kitti import format_calib, format_poses, format_times

@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from base.files import TEMP_FILE, write_bytes_atomic, write_text_atomic
+from base import TEMP_FILE, write_bytes_atomic, write_text_atomic
 from datagen.synth.params import INSTANCE_CLASS_FACTOR
 
 #: Version of the ground-truth layout (moving masks, instances.json).

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from typing import Optional, Sequence
 
-from base.cli import run_guarded
+from base import run_guarded
 from monorec.cli.common import bad_input_errors
 
 

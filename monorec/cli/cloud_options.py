@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import parse_frames
+from base import parse_frames
 from monorec.pointcloud import OFFICIAL_MAX_DEPTH, OFFICIAL_MIN_DEPTH, OFFICIAL_ROI, CloudOptions
 
 

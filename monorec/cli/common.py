@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import CommandError
+from base import CommandError
 
 DEVICES = ("auto", "cpu", "cuda")
 

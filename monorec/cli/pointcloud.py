@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from base.cli import CommandError
+from base import CommandError
 from monorec.cli.cloud_options import add_cloud_options, cloud_options_from_args
 from monorec.cli.common import add_checkpoint_options, load_model
 from monorec.pointcloud import OFFICIAL_DROP, OFFICIAL_MASK_BOX, OFFICIAL_MASK_THRESHOLD, OFFICIAL_MASK_WINDOW
@@ -57,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Fuse the cloud; exit code 0 (bad input: CommandError, exit code 2)."""
-    from base.progress import Progress
+    from base import Progress
     from monorec.cloud_fusion import MaskRule, fuse_model
     from monorec.cloud_preview import render_preview, write_preview
     from monorec.data import ShardDataset

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from base.cli import CommandError
+from base import CommandError
 from monorec.cli.common import add_checkpoint_options, load_model, loader_workers
 
 DEPTH_NPY, DEPTH_PNG = "{frame:06d}_depth.npy", "{frame:06d}_depth.png"

@@ -23,8 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from base.config import to_plain
-from base.files import atomic_path
+from base import atomic_path, to_plain
 from monorec import checkpoints
 from monorec.checkpoints import PART_PREFIX
 from monorec.metrics import MAX_DEPTH

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
-from base.config import load_config, section, setting
+from base import load_config, section, setting
 from monorec.config import RuntimeConfig
 
 # ------------------------------------------------------ training (monorec train)

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Iterable, Mapping, Optional
 
-from base.files import atomic_path, named_os_errors
+from base import atomic_path, named_os_errors
 
 EPOCHS_CSV = "metrics.csv"
 STEPS_CSV = "steps.csv"

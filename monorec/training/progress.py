@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Optional
 
-from base.progress import Progress
+from base import Progress
 
 
 class EpochProgress(Progress):

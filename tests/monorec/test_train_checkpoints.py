@@ -8,7 +8,7 @@ import pytest
 import torch
 from helpers.train_fakes import stage_config
 
-from monorec import checkpoints
+import monorec.checkpoints as checkpoints
 from monorec.model import MonoRecModel, model_from_checkpoint
 from monorec.train import TrainError, build_model, train
 from monorec.training.checkpointing import CheckpointError
