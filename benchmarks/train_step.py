@@ -17,8 +17,8 @@ import time
 import torch
 
 from datagen.config import load_pipeline_config
-from monorec.train import build_model
 from monorec.training.config import TRAIN_STAGES, TrainConfig
+from monorec.training.run import build_model
 from monorec.training.schedule import build_optimizer
 from monorec.training.stages import STAGES
 

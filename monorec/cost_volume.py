@@ -37,7 +37,7 @@ CHANNEL_WEIGHTS = (5 / 32, 16 / 32, 11 / 32)
 CHUNK_ELEMENTS = 1 << 22
 
 
-class PhotometricError(enum.Enum):
+class PhotometricMeasure(enum.Enum):
     """Per-pixel error of the official ``use_ssim`` values."""
 
     L1 = 0  # use_ssim=False: |warped - keyframe|
@@ -46,8 +46,8 @@ class PhotometricError(enum.Enum):
     L1_MEAN3 = 3  # any other value: 3x3 zero-padded mean of |warped - keyframe|
 
     @classmethod
-    def from_use_ssim(cls, use_ssim: "bool | int | PhotometricError") -> "PhotometricError":
-        """The error of an official ``use_ssim`` value (a :class:`PhotometricError` is returned as is)."""
+    def from_use_ssim(cls, use_ssim: "bool | int | PhotometricMeasure") -> "PhotometricMeasure":
+        """The error of an official ``use_ssim`` value (a :class:`PhotometricMeasure` is returned as is)."""
         if isinstance(use_ssim, cls):
             return use_ssim
         return {0: cls.L1, 1: cls.SSIM, 2: cls.SSIM_L1}.get(int(use_ssim), cls.L1_MEAN3)
@@ -111,7 +111,7 @@ def compute_cost_volume(
     alpha: float = 10.0,
     patch_size: int = 3,
     channel_weights: Sequence[float] | None = CHANNEL_WEIGHTS,
-    error: "PhotometricError | bool | int" = PhotometricError.SSIM,
+    error: "PhotometricMeasure | bool | int" = PhotometricMeasure.SSIM,
     sfcv_mult_mask: bool = True,
     chunk_elements: int = CHUNK_ELEMENTS,
 ) -> CostVolume:
@@ -144,7 +144,7 @@ def compute_cost_volume(
     frames, poses, intrinsics = (_stack(x) for x in (frames, poses, intrinsics))
     b, n_frames, c, h, w = frames.shape
     n_depths = depths.shape[-1]
-    error = PhotometricError.from_use_ssim(error)
+    error = PhotometricMeasure.from_use_ssim(error)
     if channel_weights is None:
         channel_weights = [1 / c] * c
     device = keyframe.device
@@ -164,7 +164,7 @@ def compute_cost_volume(
     sources = torch.cat([frames, inner.expand(b, n_frames, 1, h, w)], dim=2).reshape(b * n_frames, c + 1, h, w)
     # Broadcast layout of a chunk: (B, F, C, Dc, H, W).
     key = keyframe.reshape(b, 1, c, 1, h, w)
-    ref = reference_stats(key + 0.5) if error in (PhotometricError.SSIM, PhotometricError.SSIM_L1) else None
+    ref = reference_stats(key + 0.5) if error in (PhotometricMeasure.SSIM, PhotometricMeasure.SSIM_L1) else None
     weights_c = [float(x) for x in channel_weights]
 
     errors = keyframe.new_empty(b, n_frames, n_depths, h, w)
@@ -219,24 +219,24 @@ def _combine(errors, valid, pixel_valid, alpha, depths, step) -> CostVolume:
     return CostVolume(cost_volume, list(single.unbind(1)), errors, valid, weights, depths)
 
 
-def _pixel_error(image, key, ref, error: PhotometricError, weights: list[float], buffers: Buffers) -> torch.Tensor:
+def _pixel_error(image, key, ref, error: PhotometricMeasure, weights: list[float], buffers: Buffers) -> torch.Tensor:
     """Channel-weighted error (B, F, Dc, H, W) of warped images (B, F, C, Dc, H, W).
 
     Every error is linear in its per-channel terms, so the weighted channel sum
     is taken before the remaining per-pixel arithmetic (a third of the data).
     The result lives in ``buffers``.
     """
-    if error in (PhotometricError.SSIM, PhotometricError.SSIM_L1):
+    if error in (PhotometricMeasure.SSIM, PhotometricMeasure.SSIM_L1):
         x = torch.add(image, 0.5, out=ssim_input(buffers, image.shape, image))
         ssim = ssim_against(x, ref, buffers)
         # sum_c w_c (1 - s_c) / 2 = sum_c (-w_c / 2) s_c + sum_c w_c / 2
         pe = _weighted_channel_sum(ssim, [-0.5 * w for w in weights], buffers).add_(0.5 * sum(weights))
-        if error is PhotometricError.SSIM:
+        if error is PhotometricMeasure.SSIM:
             return pe
         l1 = torch.sub(image, key, out=buffers.get("x", image)).abs_()
         return pe.mul_(0.85).add_(_weighted_channel_sum(l1, weights, buffers, "l1"), alpha=0.15)
     l1 = _weighted_channel_sum(torch.sub(image, key, out=buffers.get("x", image)).abs_(), weights, buffers)
-    if error is PhotometricError.L1:
+    if error is PhotometricMeasure.L1:
         return l1
     return box_sum3(l1, False, buffers.get("l1", l1), buffers.get("l1_scratch", l1)).div_(9)
 
@@ -305,7 +305,7 @@ class CostVolumeModule(torch.nn.Module):
     ) -> None:
         super().__init__()
         self.use_mono, self.use_stereo = use_mono, use_stereo
-        self.error = PhotometricError.from_use_ssim(use_ssim)
+        self.error = PhotometricMeasure.from_use_ssim(use_ssim)
         self.patch_size, self.channel_weights, self.alpha = patch_size, channel_weights, alpha
         self.sfcv_mult_mask = sfcv_mult_mask
 

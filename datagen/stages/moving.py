@@ -4,7 +4,7 @@ Three criteria per keyframe pixel x (D_t temporal depth, D_t^S static depth):
 
 1. ``e1 = pe_stereo(x, D_t(x)) > t1``;
 2. ``e2 = combine_t' pe_t'(x, D_t^S(x)) > t2`` (:mod:`datagen.stages.moving_errors`);
-3. the depth test, ``max(D_t/D_t^S, D_t^S/D_t) > t3`` (:mod:`datagen.stages.moving_depth_test`).
+3. the depth test, ``max(D_t/D_t^S, D_t^S/D_t) > t3`` (:mod:`datagen.stages.moving_depth_criterion`).
 
 x is *moving* when at least ``moving.min_votes`` (2) valid criteria hold;
 *evidence* marks the pixels with enough valid criteria to decide
@@ -33,7 +33,7 @@ one step (off by default), in this order:
    instead (:mod:`datagen.stages.moving_far`).
 
 The stage is a pure function of images, poses, depths and a perceptual error
-(:class:`~datagen.stages.perceptual.PerceptualError`).
+(:class:`~datagen.stages.perceptual.PerceptualBackend`).
 """
 
 from __future__ import annotations
@@ -44,12 +44,12 @@ import numpy as np
 import torch
 
 from datagen.config import MovingConfig
-from datagen.stages.moving_depth_test import depth_criterion, depth_ratio
+from datagen.stages.moving_depth_criterion import depth_criterion, depth_ratio
 from datagen.stages.moving_errors import stereo_error, temporal_error, texture_gate
 from datagen.stages.moving_far import FarViews, far_decisions, far_evidence
 from datagen.stages.moving_occlusion import occlusion_masks, occlusion_validity
 from datagen.stages.moving_votes import combine_votes, pool_instances
-from datagen.stages.perceptual import PerceptualError
+from datagen.stages.perceptual import PerceptualBackend
 from datagen.stages.silhouette import silhouette_criterion
 from datagen.stages.types import DepthMaps, Instances, MovingEvidence
 from datagen.stages.views import KeyframeViews
@@ -58,7 +58,7 @@ from datagen.stages.views import KeyframeViews
 def moving_evidence(
     views: KeyframeViews,
     depth: DepthMaps,
-    perceptual: PerceptualError,
+    perceptual: PerceptualBackend,
     moving: MovingConfig,
     neighbour_depths: Optional[Mapping[int, DepthMaps]] = None,
     instances: Optional[Instances] = None,

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from datagen.stages.perceptual import PerceptualError
+from datagen.stages.perceptual import PerceptualBackend
 from datagen.stages.types import DepthMaps
 from datagen.stages.views import KeyframeViews, matrix, unit_image
 from monorec import warp_frame
@@ -39,7 +39,7 @@ def depth_tensor(depth: np.ndarray, valid: np.ndarray, device: Device) -> torch.
 
 
 def stereo_error(
-    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualError
+    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualBackend
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """pe_stereo(x, D_t(x)): the stereo frame warped into t with D_t.
 
@@ -57,7 +57,7 @@ def stereo_error(
 
 
 def temporal_errors(
-    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualError
+    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualBackend
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """pe_t'(x, D_t^S(x)) of every temporal frame, before they are combined.
 
@@ -104,7 +104,7 @@ def combine_frames(
 def temporal_error(
     views: KeyframeViews,
     depth: DepthMaps,
-    perceptual: PerceptualError,
+    perceptual: PerceptualBackend,
     reduction: str,
     occluded: Optional[torch.Tensor] = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:

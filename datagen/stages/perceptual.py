@@ -1,6 +1,6 @@
 """Per-pixel perceptual error between a keyframe and frames warped into it.
 
-Two backends behind one interface (:class:`PerceptualError`), chosen by
+Two backends behind one interface (:class:`PerceptualBackend`), chosen by
 ``perceptual.backend``:
 
 * ``vgg16`` (the paper): the per-pixel mean over channels of the squared
@@ -48,7 +48,7 @@ FEATURES_PREFIX = "features."
 SSIM_WINDOW = 3  # monorec.ssim's window
 
 
-class PerceptualError(abc.ABC):
+class PerceptualBackend(abc.ABC):
     """The perceptual error of one backend, with the thresholds in its units.
 
     Attributes:
@@ -95,7 +95,7 @@ class PerceptualError(abc.ABC):
         """Checked inputs on the device -> ((B, H, W) error, (B, H, W) bool validity)."""
 
 
-class VGGPerceptualError(PerceptualError):
+class VGGPerceptual(PerceptualBackend):
     """The paper's error: mean squared difference of VGG-16 features.
 
     Args:
@@ -192,7 +192,7 @@ class VGGPerceptualError(PerceptualError):
         return invalid
 
 
-class SSIMPerceptualError(PerceptualError):
+class SSIMPerceptual(PerceptualBackend):
     """Weight-free error: ``(1 - SSIM) / 2`` (3x3 window), mean over R, G, B.
 
     Args:
@@ -224,7 +224,7 @@ def build_perceptual(
     device: Union[str, torch.device] = "cpu",
     random_weights: bool = False,
     seed: int = 0,
-) -> PerceptualError:
+) -> PerceptualBackend:
     """The backend ``config.backend`` with its thresholds.
 
     Args:
@@ -238,7 +238,7 @@ def build_perceptual(
     """
     if config.backend == "vgg16":
         c = config.vgg16
-        return VGGPerceptualError(
+        return VGGPerceptual(
             layers=c.layers,
             weights=c.weights,
             device=device,
@@ -249,7 +249,7 @@ def build_perceptual(
         )
     if config.backend == "ssim":
         c = config.ssim
-        return SSIMPerceptualError(
+        return SSIMPerceptual(
             device=device, stereo_threshold=c.stereo_threshold, temporal_threshold=c.temporal_threshold
         )
     raise ValueError(f"unknown perceptual.backend {config.backend!r}")

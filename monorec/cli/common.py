@@ -39,7 +39,7 @@ def load_model(args: argparse.Namespace):
     """The checkpoint's MonoRecModel, in eval mode on the requested device."""
     from monorec import checkpoints
     from monorec.model import model_from_checkpoint
-    from monorec.train import resolve_device
+    from monorec.training.run import resolve_device
 
     if not args.checkpoint.is_file():
         raise CommandError(f"{args.checkpoint}: no such checkpoint")
@@ -58,8 +58,8 @@ def bad_input_errors() -> tuple[type, ...]:
     Imported on call: they live in modules that load torch, which ``monorec --help`` must not.
     """
     from monorec.data import ShardError
-    from monorec.train import TrainError
     from monorec.training.checkpointing import CheckpointError
+    from monorec.training.run import TrainError
 
     # A missing input file is bad input; other OS errors are exit 1 (base.cli.run_guarded).
     return (ShardError, TrainError, CheckpointError, FileNotFoundError)

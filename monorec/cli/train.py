@@ -39,8 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``monorec train``: train the configured stage and print where its checkpoints and logs are; returns 0."""
-    from monorec.train import train
     from monorec.training.config import load_train_config
+    from monorec.training.run import train
 
     cfg = load_train_config(args.config, args.overrides)
     result = train(

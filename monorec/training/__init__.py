@@ -1,1 +1,1 @@
-"""Training MonoRec on shards: stages, loop, checkpoints, schedule, logs (``monorec.train.train``)."""
+"""Training MonoRec on shards: stages, loop, checkpoints, schedule, logs (``monorec.training.run.train``)."""

@@ -98,7 +98,7 @@ class TrainResult:
 
 @dataclass
 class Trainer:
-    """Runs the epochs of one stage (built by :func:`monorec.train.train`)."""
+    """Runs the epochs of one stage (built by :func:`monorec.training.run.train`)."""
 
     model: torch.nn.Module
     spec: TrainingStage

@@ -30,7 +30,7 @@ from monorec.losses.stages import ignore_mask
 from monorec.model import Mode, MonoRecModel
 from monorec.training.config import LossConfig
 
-Prediction = dict
+ModelOutputs = dict  # the forward pass's outputs, by key
 Terms = dict[str, torch.Tensor]
 
 
@@ -60,8 +60,8 @@ class TrainingStage:
     photometric: bool
     requires_init: tuple[str, ...]
     official_loss: str
-    predict: Callable[[MonoRecModel, dict], Prediction]
-    loss: Callable[[Prediction, dict, torch.Tensor, LossConfig, Optional[float]], Terms]
+    predict: Callable[[MonoRecModel, dict], ModelOutputs]
+    loss: Callable[[ModelOutputs, dict, torch.Tensor, LossConfig, Optional[float]], Terms]
 
     def uses_stereo(self, weights: LossConfig) -> bool:
         """Whether the stage reads the stereo frame with these loss weights."""
@@ -101,7 +101,7 @@ def _static_prior(model: MonoRecModel, sample: dict, cv_stereo) -> list[torch.Te
         return model.predict_inverse_depths(sample["keyframe"], cv_stereo.cost_volume)
 
 
-def predict_depth_bootstrap(model: MonoRecModel, sample: dict) -> Prediction:
+def predict_depth_bootstrap(model: MonoRecModel, sample: dict) -> ModelOutputs:
     """depth_bootstrap's forward pass: the DepthModule on the unmasked cost volume C.
 
     Returns:
@@ -118,7 +118,7 @@ def predict_depth_bootstrap(model: MonoRecModel, sample: dict) -> Prediction:
     return {"inverse_depths": work["predicted_inverse_depths"]}
 
 
-def predict_mask_bootstrap(model: MonoRecModel, sample: dict) -> Prediction:
+def predict_mask_bootstrap(model: MonoRecModel, sample: dict) -> ModelOutputs:
     """mask_bootstrap's forward pass: the MaskModule on the single-frame volumes C_t'.
 
     Returns:
@@ -152,7 +152,7 @@ def _refinement_inputs(model: MonoRecModel, sample: dict):
     return work, augment, static, model.image_features(work["keyframe"])
 
 
-def predict_mask_refinement(model: MonoRecModel, sample: dict) -> Prediction:
+def predict_mask_refinement(model: MonoRecModel, sample: dict) -> ModelOutputs:
     """mask_refinement's forward pass: M on the C_t'; D on C and D^S on C^S without gradients.
 
     Returns:
@@ -170,7 +170,7 @@ def predict_mask_refinement(model: MonoRecModel, sample: dict) -> Prediction:
     return {"inverse_depths": work["predicted_inverse_depths"], "static": static, "mask": work["cv_mask"]}
 
 
-def predict_depth_refinement(model: MonoRecModel, sample: dict) -> Prediction:
+def predict_depth_refinement(model: MonoRecModel, sample: dict) -> ModelOutputs:
     """depth_refinement's forward pass: M (detached) from the C_t', the DepthModule on C (1 - M).
 
     Returns:

@@ -12,7 +12,7 @@ from helpers.monorec_scenes import Plane, pose, sample
 
 from monorec.cost_volume import (
     CostVolumeModule,
-    PhotometricError,
+    PhotometricMeasure,
     compute_cost_volume,
     cost_volume_depths,
     select_frames,
@@ -183,7 +183,7 @@ def test_module_selects_mono_stereo_and_both(static_scene):
 def test_error_variants_peak_at_true_depth(static_scene, use_ssim):
     s, _ = static_scene
     cv = _cv(s, error=use_ssim)
-    assert PhotometricError.from_use_ssim(use_ssim).value == (use_ssim if use_ssim in (2, 3) else int(use_ssim))
+    assert PhotometricMeasure.from_use_ssim(use_ssim).value == (use_ssim if use_ssim in (2, 3) else int(use_ssim))
     valid = cv.valid[0, :, 0].all(0)
     assert (cv.cost_volume[0].argmax(0)[valid] == TRUE_STEP).float().mean() > 0.9
 

@@ -10,8 +10,8 @@ from helpers.train_fakes import stage_config
 
 import monorec.checkpoints as checkpoints
 from monorec.model import MonoRecModel, model_from_checkpoint
-from monorec.train import TrainError, build_model, train
 from monorec.training.checkpointing import CheckpointError
+from monorec.training.run import TrainError, build_model, train
 from monorec.training.schedule import build_optimizer
 
 pytestmark = pytest.mark.usefixtures("one_thread")

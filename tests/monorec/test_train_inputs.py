@@ -23,9 +23,9 @@ from datagen.shards import build_shards
 from monorec import data as contract
 from monorec.cli import main
 from monorec.data import ShardDataset, ShardError, default_loader_workers
-from monorec.train import TrainError, open_datasets, train
 from monorec.training import checkpointing
 from monorec.training.config import TrainDataConfig
+from monorec.training.run import TrainError, open_datasets, train
 from monorec.training.stages import STAGES
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -9,7 +9,7 @@ from torch.utils.data import DataLoader
 
 from monorec.data import ShardDataset
 from monorec.evaluation import evaluate_model
-from monorec.train import build_model, train
+from monorec.training.run import build_model, train
 from monorec.training.schedule import build_optimizer
 from monorec.training.stages import STAGES
 

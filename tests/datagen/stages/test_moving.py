@@ -7,9 +7,9 @@ from helpers.mask_scenes import BACK_Z, OBJECT_Z, H, W, scene
 from datagen.config import load_pipeline_config
 from datagen.stages.depth_classical import classical_depth
 from datagen.stages.moving import moving_evidence
-from datagen.stages.moving_depth_test import inverse_depth_difference
+from datagen.stages.moving_depth_criterion import inverse_depth_difference
 from datagen.stages.moving_errors import texture_mask
-from datagen.stages.perceptual import SSIMPerceptualError
+from datagen.stages.perceptual import SSIMPerceptual
 from datagen.stages.types import DepthMaps
 
 
@@ -23,7 +23,7 @@ def cfg():
 @pytest.fixture(scope="module")
 def ssim(cfg):
     c = cfg.perceptual.ssim
-    return SSIMPerceptualError(stereo_threshold=c.stereo_threshold, temporal_threshold=c.temporal_threshold)
+    return SSIMPerceptual(stereo_threshold=c.stereo_threshold, temporal_threshold=c.temporal_threshold)
 
 
 def test_moving_box_is_moving_static_wall_is_not(cfg, ssim):

@@ -128,13 +128,13 @@ def test_stereo_sweep_at_the_end_of_the_range_is_not_valid(static_scene):
 def test_moving_stage_with_far_frames(oncoming_scene):
     from datagen.stages.depth_classical import classical_depth
     from datagen.stages.moving import moving_evidence
-    from datagen.stages.perceptual import SSIMPerceptualError
+    from datagen.stages.perceptual import SSIMPerceptual
 
     views, far, instances = oncoming_scene
     sets = ["depth.backend=classical", "depth.classical.aggregation_window=5", "moving.pooling=instance"]
     cfg = load_pipeline_config(None, sets)
     depth = classical_depth(views, cfg.cost_volume, cfg.depth.classical)
-    ssim = SSIMPerceptualError(stereo_threshold=0.1, temporal_threshold=0.12)
+    ssim = SSIMPerceptual(stereo_threshold=0.1, temporal_threshold=0.12)
     off = moving_evidence(views, depth, ssim, cfg.moving, instances=instances)
     on_cfg = load_pipeline_config(None, [*sets, f"moving.far_frames={K}", "moving.far_min_flow=2"]).moving
     on = moving_evidence(views, depth, ssim, on_cfg, instances=instances, far=far, inverse_depth_range=RANGE)

@@ -5,8 +5,8 @@ import torch
 
 from datagen.config import load_pipeline_config
 from datagen.stages.perceptual import (
-    SSIMPerceptualError,
-    VGGPerceptualError,
+    SSIMPerceptual,
+    VGGPerceptual,
     build_perceptual,
 )
 from datagen.weights import WeightsError
@@ -16,13 +16,13 @@ H, W = 32, 64
 
 
 @pytest.fixture(scope="module")
-def vgg() -> VGGPerceptualError:
-    return VGGPerceptualError(random_weights=True, seed=0)
+def vgg() -> VGGPerceptual:
+    return VGGPerceptual(random_weights=True, seed=0)
 
 
 @pytest.fixture(scope="module")
 def backends(vgg):
-    return {"vgg16": vgg, "ssim": SSIMPerceptualError()}
+    return {"vgg16": vgg, "ssim": SSIMPerceptual()}
 
 
 def images(b=1, seed=0):
@@ -126,31 +126,31 @@ def test_input_checks(backends):
 def test_build_from_config_and_thresholds():
     cfg = load_pipeline_config()
     p = build_perceptual(cfg.perceptual, random_weights=True)
-    assert isinstance(p, VGGPerceptualError) and p.layers == 9
+    assert isinstance(p, VGGPerceptual) and p.layers == 9
     assert (p.stereo_threshold, p.temporal_threshold) == (12.0, 8.0)
     s = build_perceptual(
         load_pipeline_config(overrides=["perceptual.backend=ssim", "perceptual.ssim.stereo_threshold=0.3"]).perceptual
     )
-    assert isinstance(s, SSIMPerceptualError) and s.stereo_threshold == 0.3
+    assert isinstance(s, SSIMPerceptual) and s.stereo_threshold == 0.3
 
 
 def test_vgg_weights_from_file_and_missing(tmp_path, monkeypatch, vgg):
     # A file laid out like torchvision's (features.* and classifier.* keys).
-    full = VGGPerceptualError(layers=31, random_weights=True, seed=0)
+    full = VGGPerceptual(layers=31, random_weights=True, seed=0)
     state = {f"features.{k}": v for k, v in full.features.state_dict().items()}
     state["classifier.0.weight"] = torch.zeros(1)
     path = tmp_path / "vgg16.pth"
     torch.save(state, path)
-    loaded = VGGPerceptualError(weights=path)
+    loaded = VGGPerceptual(weights=path)
     assert loaded.weights_path == path
     key, warped = images(), images(seed=7)
     torch.testing.assert_close(loaded.error(key, warped, all_valid(1))[0], vgg.error(key, warped, all_valid(1))[0])
     monkeypatch.setattr(torch.hub, "get_dir", lambda: str(tmp_path / "hub"))
     with pytest.raises(WeightsError, match=r"vgg16-397923af\.pth.*perceptual\.vgg16\.weights"):
-        VGGPerceptualError()
+        VGGPerceptual()
     torch.save({"features.0.weight": torch.zeros(1)}, tmp_path / "bad.pth")
     with pytest.raises(WeightsError, match="does not hold ImageNet VGG-16"):
-        VGGPerceptualError(weights=tmp_path / "bad.pth")
+        VGGPerceptual(weights=tmp_path / "bad.pth")
 
 
 def test_results_can_be_edited_in_place(backends):

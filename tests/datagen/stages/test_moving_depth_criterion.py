@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from datagen.stages.moving_depth_test import depth_ratio
+from datagen.stages.moving_depth_criterion import depth_ratio
 from datagen.stages.types import DepthMaps
 
 T, F = True, False
