@@ -10,6 +10,7 @@ from __future__ import annotations
 from base import lazy_exports
 
 _EXPORTS = {
+    "mask_figures": "monorec.mask_counts",
     "OFFICIAL_CONFIG_GLOBALS": "monorec.checkpoints",
     "add_cloud_options": "monorec.cli.cloud_options",
     "cloud_options_from_args": "monorec.cli.cloud_options",

@@ -17,7 +17,8 @@ import torch
 from torch.utils.data import DataLoader
 
 from monorec.data import ShardDataset, sequence_ids
-from monorec.metrics import DEPTH_METRICS, MASK_METRICS, MAX_DEPTH, depth_metrics
+from monorec.mask_counts import mask_figures
+from monorec.metrics import DEPTH_METRICS, MAX_DEPTH, depth_metrics, pixel_counts
 from monorec.model import Mode
 from monorec.network_input import to_network
 from monorec.shard_loader import ShardLoader, can_read_in_place
@@ -68,19 +69,12 @@ class MaskCounts:
             prediction: (B, 1, H, W) predicted mask probabilities.
             target: (B, 1, H, W) auxiliary masks, same shape.
         """
-        p, g = prediction > MASK_THRESHOLD, target > MASK_THRESHOLD
-        self.tp += int((p & g).sum())
-        self.fp += int((p & ~g).sum())
-        self.fn += int((~p & g).sum())
-        self.tn += int((~p & ~g).sum())
+        tp, fp, fn, tn = pixel_counts(prediction > MASK_THRESHOLD, target > MASK_THRESHOLD)
+        self.tp, self.fp, self.fn, self.tn = self.tp + tp, self.fp + fp, self.fn + fn, self.tn + tn
 
     def metrics(self) -> dict[str, float]:
-        """Same definitions and empty-set rule as :func:`monorec.metrics.mask_metrics`."""
-        empty = float(self.tp + self.fp + self.fn == 0)
-        ratio = lambda num, den: num / den if den else empty
-        tp, fp, fn, tn = self.tp, self.fp, self.fn, self.tn
-        values = (ratio(tp, tp + fp), ratio(tp, tp + fn), ratio(tp, tp + fp + fn), ratio(tp + tn, tp + tn + fp + fn))
-        return dict(zip(MASK_METRICS, values))
+        """precision, recall, iou, accuracy (:func:`monorec.mask_counts.mask_figures`)."""
+        return mask_figures(self.tp, self.fp, self.fn, self.tn)
 
 
 def has_mask_module(model: torch.nn.Module) -> bool:

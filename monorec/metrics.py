@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import torch
 
+from monorec.mask_counts import mask_figures
+
 MAX_DEPTH = 80.0
 DEPTH_METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
-MASK_METRICS = ("precision", "recall", "iou", "accuracy")
 
 
 def depth_metrics(
@@ -73,23 +74,18 @@ def mask_metrics(
         valid: Optional (B, 1, H, W) bool; only these pixels count.
 
     Returns:
-        ``precision`` = TP / (TP + FP), ``recall`` = TP / (TP + FN),
-        ``iou`` = TP / (TP + FP + FN), ``accuracy`` = (TP + TN) / N. An empty
-        denominator gives 1.0 when prediction and target are both empty
-        (nothing to find, nothing found), else 0.0.
+        precision, recall, iou and accuracy as
+        :func:`monorec.mask_counts.mask_figures` defines them.
     """
     pred, gt = prediction > threshold, target > threshold
     if valid is not None:
         pred, gt = pred[valid], gt[valid]
-    tp = int((pred & gt).sum())
-    fp = int((pred & ~gt).sum())
-    fn = int((~pred & gt).sum())
-    tn = int((~pred & ~gt).sum())
-    both_empty = tp + fp + fn == 0
-    ratio = lambda num, den: num / den if den else float(both_empty)
-    return {
-        "precision": ratio(tp, tp + fp),
-        "recall": ratio(tp, tp + fn),
-        "iou": ratio(tp, tp + fp + fn),
-        "accuracy": ratio(tp + tn, tp + tn + fp + fn),
-    }
+    return mask_figures(*pixel_counts(pred, gt))
+
+
+def pixel_counts(prediction: torch.Tensor, target: torch.Tensor) -> tuple[int, int, int, int]:
+    """``(TP, FP, FN, TN)`` of two bool tensors of one shape (any, e.g. (B, 1, H, W))."""
+    tp = int((prediction & target).sum())
+    fp = int((prediction & ~target).sum())
+    fn = int((~prediction & target).sum())
+    return tp, fp, fn, prediction.numel() - tp - fp - fn

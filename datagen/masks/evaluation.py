@@ -42,6 +42,7 @@ from PIL import Image
 
 from datagen.masks import outputs
 from datagen.readers.crop_resize import compute_crop_box, crop_resize_labels
+from monorec import mask_figures
 
 GT_FORMAT = "monorec-datagen-gt"
 GT_VERSIONS = (1,)
@@ -89,18 +90,12 @@ class Counts:
 
     def figures(self) -> dict[str, Optional[float]]:
         """precision, recall, iou, instance_recall, parked_rejection (+ ``_all`` variants); None = nothing to count."""
-        both_empty = self.tp + self.fp + self.fn == 0
-
-        def ratio(num: int, den: int) -> float:
-            return num / den if den else float(both_empty)
 
         def share(num: int, den: int) -> Optional[float]:
             return num / den if den else None
 
         return {
-            "precision": ratio(self.tp, self.tp + self.fp),
-            "recall": ratio(self.tp, self.tp + self.fn),
-            "iou": ratio(self.tp, self.tp + self.fp + self.fn),
+            **mask_figures(self.tp, self.fp, self.fn),
             "instance_recall": share(self.moving_found, self.moving),
             "parked_rejection": share(self.parked_rejected, self.parked),
             "instance_recall_all": share(self.moving_found_all, self.moving_all),

@@ -36,15 +36,23 @@ def check_masks_exist(root: Path, frames: Iterable[tuple[str, int]]) -> None:
             )
 
 
-def read_sample_mask(root: Path, sequence: str, frame_id: int, target_hw: tuple[int, int]) -> np.ndarray:
-    """One mask as (H, W) uint8 0/1; a wrong shape or non-binary values name the file."""
-    path = outputs.mask_path(root, sequence, frame_id)
+def read_sample_mask(
+    root: Path, sequence: str, frame_id: int, target_hw: tuple[int, int], ignore: bool = False
+) -> np.ndarray:
+    """One frame's ``mvobj_mask`` (or, with ``ignore``, its ``mvobj_ignore``) as (H, W) uint8 0/1.
+
+    Raises:
+        DatasetError: a missing or unreadable file, non-binary values or a
+            shape other than ``target_hw``, naming the file.
+    """
+    path = (outputs.ignore_path if ignore else outputs.mask_path)(root, sequence, frame_id)
     try:
         mask = outputs.load_mask_file(path)
     except (OSError, ValueError) as exc:
         raise DatasetError(str(exc)) from None  # outputs' message starts with the path
     if mask.shape != tuple(target_hw):
-        raise DatasetError(f"mask has shape {mask.shape}, the target size is {tuple(target_hw)}", path)
+        what = "ignore mask" if ignore else "mask"
+        raise DatasetError(f"{what} has shape {mask.shape}, the target size is {tuple(target_hw)}", path)
     return mask.astype(np.uint8)
 
 
@@ -67,18 +75,6 @@ def has_ignore_masks(root: Path, frames: Iterable[tuple[str, int]]) -> bool:
             outputs.ignore_path(root, s, f),
         )
     return True
-
-
-def read_sample_ignore(root: Path, sequence: str, frame_id: int, target_hw: tuple[int, int]) -> np.ndarray:
-    """One ignore mask as (H, W) uint8 0/1; a wrong shape or non-binary values name the file."""
-    path = outputs.ignore_path(root, sequence, frame_id)
-    try:
-        mask = outputs.load_mask_file(path)
-    except (OSError, ValueError) as exc:
-        raise DatasetError(str(exc)) from None
-    if mask.shape != tuple(target_hw):
-        raise DatasetError(f"ignore mask has shape {mask.shape}, the target size is {tuple(target_hw)}", path)
-    return mask.astype(np.uint8)
 
 
 def read_index_mask_or_none(root: Path, sequence: str) -> Optional[dict[int, bool]]:

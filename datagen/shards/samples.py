@@ -16,7 +16,7 @@ import numpy as np
 
 from datagen.readers import SequenceReader
 from datagen.shards.layout import ShardLayout
-from datagen.shards.masks import read_sample_ignore, read_sample_mask
+from datagen.shards.masks import read_sample_mask
 from monorec import image_crc32, sample_checksum
 from monorec import shard_format as contract
 
@@ -109,7 +109,9 @@ def build_sample(
     if layout.ignore:
         if masks_root is None:
             raise ValueError("the layout stores ignore masks but no mask folder was given")
-        arrays[contract.MVOBJ_IGNORE] = read_sample_ignore(masks_root, reader.name, frame_id, layout.target_hw)
+        arrays[contract.MVOBJ_IGNORE] = read_sample_mask(
+            masks_root, reader.name, frame_id, layout.target_hw, ignore=True
+        )
     arrays[contract.MOVING_PIXELS] = np.asarray(pixels)
     arrays[contract.MOVING] = np.asarray(moving)
     return cast_to_layout(arrays, layout)

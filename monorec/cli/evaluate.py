@@ -26,7 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def format_table(result) -> str:
     """The paper's columns in one row, then the mask metrics."""
-    from monorec.metrics import DEPTH_METRICS, MASK_METRICS
+    from monorec.mask_counts import MASK_METRICS
+    from monorec.metrics import DEPTH_METRICS
 
     fmt = lambda v: "nan" if math.isnan(v) else f"{v:.4f}"
     lines = []

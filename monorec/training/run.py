@@ -30,7 +30,8 @@ from monorec.data import (
     default_loader_workers,
     load_manifest,
 )
-from monorec.metrics import DEPTH_METRICS, MASK_METRICS
+from monorec.mask_counts import MASK_METRICS
+from monorec.metrics import DEPTH_METRICS
 from monorec.model import Mode, MonoRecModel
 from monorec.training import checkpointing
 from monorec.training.checkpointing import CheckpointError

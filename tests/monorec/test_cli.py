@@ -10,7 +10,8 @@ from helpers.train_fakes import CONFIGS, SMOKE
 from PIL import Image
 
 from monorec.cli import main
-from monorec.metrics import DEPTH_METRICS, MASK_METRICS
+from monorec.mask_counts import MASK_METRICS
+from monorec.metrics import DEPTH_METRICS
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 STEP = ("trainer.max_steps=1", "trainer.steps_per_epoch=1", "trainer.monitor=loss")
