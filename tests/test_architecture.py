@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import ast
+import builtins
 import importlib
 import re
 from collections import defaultdict
@@ -199,6 +200,62 @@ def test_no_public_class_defined_twice():
             if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
                 where[node.name].append(name)
     assert not {cls: mods for cls, mods in where.items() if len(mods) > 1}
+
+
+@pytest.mark.parametrize("function", ["run_guarded", "describe_os_error", "mask_figures", "pixel_counts"])
+def test_shared_ideas_are_defined_once(function):
+    where = [
+        name
+        for name, tree in TREES.items()
+        for node in ast.walk(tree)
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name == function
+    ]
+    assert len(where) == 1, where
+
+
+def _is_outside_exception(base: ast.expr) -> bool:
+    """Whether a base class written as ``Name`` (a builtin) or ``module.Name`` (e.g. pickle's) is an exception."""
+    if isinstance(base, ast.Name):
+        value = getattr(builtins, base.id, None)
+    elif isinstance(base, ast.Attribute) and isinstance(base.value, ast.Name):
+        try:
+            value = getattr(importlib.import_module(base.value.id), base.attr, None)
+        except ImportError:
+            value = None
+    else:
+        value = None
+    return isinstance(value, type) and issubclass(value, BaseException)
+
+
+def _exception_names() -> set[str]:
+    """Classes of the packages that derive (directly or through each other) from an exception."""
+    classes = [node for tree in TREES.values() for node in ast.walk(tree) if isinstance(node, ast.ClassDef)]
+    known = {node.name for node in classes if any(_is_outside_exception(b) for b in node.bases)}
+    changed = True
+    while changed:
+        changed = False
+        for node in classes:
+            names = {b.id if isinstance(b, ast.Name) else getattr(b, "attr", "") for b in node.bases}
+            if node.name not in known and names & known:
+                known.add(node.name)
+                changed = True
+    return known
+
+
+def test_every_class_named_error_is_an_exception():
+    exceptions = _exception_names()
+    bad = sorted(
+        f"{name}.{node.name}"
+        for name, tree in TREES.items()
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ClassDef) and node.name.endswith("Error") and node.name not in exceptions
+    )
+    assert not bad
+
+
+def test_no_product_module_is_named_like_a_test():
+    bad = [str(path) for path in MODULES.values() if re.fullmatch(r"test_.*\.py|.*_test\.py", path.name)]
+    assert not bad
 
 
 CITED = re.compile(
