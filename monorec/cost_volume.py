@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -142,31 +142,94 @@ def compute_cost_volume(
         gradients.
     """
     frames, poses, intrinsics = (_stack(x) for x in (frames, poses, intrinsics))
-    b, n_frames, c, h, w = frames.shape
-    n_depths = depths.shape[-1]
     error = PhotometricMeasure.from_use_ssim(error)
-    if channel_weights is None:
-        channel_weights = [1 / c] * c
-    device = keyframe.device
-    radius = patch_size // 2 + 1
-
-    # Per (batch, frame) projection terms: a frame pixel at depth d is d * a + t.
-    flat = lambda x: x.reshape(b * n_frames, 4, 4)
-    keyframe_to_frame = relative_pose(flat(poses), flat(keyframe_pose.unsqueeze(1).expand(-1, n_frames, -1, -1)))
-    a, t = sweep_coefficients(
-        flat(keyframe_intrinsics.unsqueeze(1).expand(-1, n_frames, -1, -1)), flat(intrinsics), keyframe_to_frame, h, w
-    )
-    frame_depths = depths if depths.dim() == 1 else depths.repeat_interleave(n_frames, dim=0)
-
+    c, h, w = frames.shape[2:]
+    weights_c = [float(x) for x in channel_weights] if channel_weights is not None else [1 / c] * c
+    a, t = _projection_terms(keyframe_pose, keyframe_intrinsics, poses, intrinsics, h, w)
+    frame_depths = depths if depths.dim() == 1 else depths.repeat_interleave(frames.shape[1], dim=0)
     # The border mask travels as an extra channel, so one grid_sample gives the
     # warped image and the official validity test (warped mask != 0) together.
-    inner = border_mask(h, w, radius, device=device, dtype=frames.dtype)
+    inner = border_mask(h, w, patch_size // 2 + 1, device=keyframe.device, dtype=frames.dtype)
+    sweep = _sweep_errors(
+        keyframe, frames, inner, a, t, frame_depths, error, weights_c, patch_size, sfcv_mult_mask, chunk_elements
+    )
+    errors, always_valid, pixel_valid, step = sweep
+    valid = (always_valid & (inner > 0)).unsqueeze(2)
+    return _combine(errors, valid, pixel_valid, alpha, depths, step)
+
+
+def _projection_terms(
+    keyframe_pose: torch.Tensor,
+    keyframe_intrinsics: torch.Tensor,
+    poses: torch.Tensor,
+    intrinsics: torch.Tensor,
+    h: int,
+    w: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per (batch, frame) terms ``a``, ``t``: a keyframe pixel at depth d lands at ``d * a + t`` in the frame.
+
+    Args:
+        keyframe_pose: (B, 4, 4) camera-to-world.
+        keyframe_intrinsics: (B, 4, 4), pixels.
+        poses: (B, F, 4, 4) camera-to-world of the frames.
+        intrinsics: (B, F, 4, 4).
+        h: image height, pixels.
+        w: image width, pixels.
+
+    Returns:
+        :func:`monorec.geometry.sweep_coefficients` of the B * F (keyframe, frame) pairs.
+    """
+    b, n_frames = poses.shape[:2]
+
+    def flat(x: torch.Tensor) -> torch.Tensor:
+        return x.reshape(b * n_frames, 4, 4)
+
+    def per_frame(x: torch.Tensor) -> torch.Tensor:
+        return flat(x.unsqueeze(1).expand(-1, n_frames, -1, -1))
+
+    keyframe_to_frame = relative_pose(flat(poses), per_frame(keyframe_pose))
+    return sweep_coefficients(per_frame(keyframe_intrinsics), flat(intrinsics), keyframe_to_frame, h, w)
+
+
+def _sweep_errors(
+    keyframe: torch.Tensor,
+    frames: torch.Tensor,
+    inner: torch.Tensor,
+    a: torch.Tensor,
+    t: torch.Tensor,
+    frame_depths: torch.Tensor,
+    error: PhotometricMeasure,
+    weights_c: list[float],
+    patch_size: int,
+    sfcv_mult_mask: bool,
+    chunk_elements: int,
+) -> tuple[torch.Tensor, torch.Tensor, Optional[torch.Tensor], int]:
+    """Warp every frame to every depth step, chunk by chunk, and take the patch-averaged error.
+
+    Args:
+        keyframe: (B, C, H, W) in [-0.5, 0.5].
+        frames: (B, F, C, H, W) in [-0.5, 0.5].
+        inner: (H, W) 1 inside the valid border, 0 on it.
+        a: (B * F, 3, H * W) of :func:`_projection_terms`.
+        t: (B * F, 3, 1) of :func:`_projection_terms`.
+        frame_depths: (D,) or (B * F, D) depth steps, metres.
+        error: the photometric measure.
+        weights_c: one weight per channel.
+        patch_size: as :func:`compute_cost_volume`.
+        sfcv_mult_mask: as :func:`compute_cost_volume`.
+        chunk_elements: as :func:`compute_cost_volume`.
+
+    Returns:
+        ``(errors (B, F, D, H, W), always_valid (B, F, H, W) bool, pixel_valid
+        (B, F, D, H, W) bool or None, depth steps per chunk)``.
+    """
+    b, n_frames, c, h, w = frames.shape
+    n_depths = frame_depths.shape[-1]
+    device = keyframe.device
     sources = torch.cat([frames, inner.expand(b, n_frames, 1, h, w)], dim=2).reshape(b * n_frames, c + 1, h, w)
     # Broadcast layout of a chunk: (B, F, C, Dc, H, W).
     key = keyframe.reshape(b, 1, c, 1, h, w)
     ref = reference_stats(key + 0.5) if error in (PhotometricMeasure.SSIM, PhotometricMeasure.SSIM_L1) else None
-    weights_c = [float(x) for x in channel_weights]
-
     errors = keyframe.new_empty(b, n_frames, n_depths, h, w)
     always_valid = torch.ones(b, n_frames, h, w, dtype=torch.bool, device=device)
     pixel_valid = None if sfcv_mult_mask else torch.empty(b, n_frames, n_depths, h, w, dtype=torch.bool, device=device)
@@ -184,10 +247,7 @@ def compute_cost_volume(
             pixel_valid[:, :, d0:d1] = (image != 0).any(dim=2) | (image == key).all(dim=2)
         pe = _pixel_error(image, key, ref, error, weights_c, buffers)
         _patch_mean(pe, patch_size, out=errors[:, :, d0:d1], scratch=buffers.get("patch", pe))
-
-    del buffers, sources, grid, warped, image  # chunk scratch is not needed by the combination
-    valid = (always_valid & (inner > 0)).unsqueeze(2)
-    return _combine(errors, valid, pixel_valid, alpha, depths, step)
+    return errors, always_valid, pixel_valid, step
 
 
 def _chunk_steps(n_depths: int, target: int) -> int:

@@ -157,6 +157,10 @@ class ShardDataset(Dataset):
         return_mvobj_ignore: Optional[bool] = None,
         check_reads: bool = True,
     ):
+        if target not in TARGET_DATASET:
+            raise ValueError(f"target must be 'sparse' or 'gt', got {target!r}")
+        if images not in ("float", "uint8"):
+            raise ValueError(f"images must be 'float' or 'uint8', got {images!r}")
         path = Path(path)
         self.root = path if path.is_dir() else path.parent
         self.manifest_path = self.root / MANIFEST_NAME
@@ -169,10 +173,6 @@ class ShardDataset(Dataset):
         no_checksums = chunk_checksum(layout) == NO_CHUNK_CHECKSUM and image_checksum(layout) == NO_CHUNK_CHECKSUM
         self.verify_samples = check_reads and no_checksums
         self.verify_crc = check_reads and image_checksum(layout) == CRC32
-        if target not in TARGET_DATASET:
-            raise ValueError(f"target must be 'sparse' or 'gt', got {target!r}")
-        if images not in ("float", "uint8"):
-            raise ValueError(f"images must be 'float' or 'uint8', got {images!r}")
         self.target = target
         self.images = images
         self.return_stereo = return_stereo
@@ -181,39 +181,47 @@ class ShardDataset(Dataset):
         self.color_augmentation = color_augmentation
         self.frame_count = frame_count
         self._frame_views = self._select_frames(frame_count, layout)
-        if return_stereo and STEREO_VIEW not in self.views:
-            raise ShardError(
-                "the shards have no stereo frames (monocular dataset); pass return_stereo=False", self.manifest_path
-            )
-        if return_mvobj_mask and MVOBJ_MASK not in self.datasets:
-            raise ShardError(
-                "the shards were built without masks (--no-masks); pass return_mvobj_mask=False", self.manifest_path
-            )
-        has_ignore = MVOBJ_IGNORE in self.datasets
-        if return_mvobj_ignore and not has_ignore:
-            raise ShardError(
-                "the shards carry no mvobj_ignore (build the masks with export.ignore_mask: true, then the shards)",
-                self.manifest_path,
-            )
-        self.return_mvobj_ignore = has_ignore and (
-            return_mvobj_ignore if return_mvobj_ignore is not None else return_mvobj_mask
-        )
+        self.return_mvobj_ignore = self._check_views(return_stereo, return_mvobj_mask, return_mvobj_ignore)
         self._target_name = TARGET_DATASET[target]
         if self._target_name not in self.datasets:
             what = "DVSO depth (the sparse target is DVSO only)" if target == "sparse" else "GT depth"
             warnings.warn(f"{self.manifest_path}: the shards hold no {what}; every target is all zeros", stacklevel=2)
-
         self.shard_paths = [self.root / s["file"] for s in manifest["shards"]]
         self.shard_counts = [int(s["samples"]) for s in manifest["shards"]]
-        shard_of = {s["file"]: i for i, s in enumerate(manifest["shards"])}
+        self.sequence_names = [s["name"] for s in manifest["sequences"]]
+        self._sequence_ids = sequence_ids(self.sequence_names)
+        self.samples: list[dict] = manifest["samples"]
+        self.targets_summary: dict = manifest.get("targets", {})
+        self._index = self._index_samples(manifest["shards"], only_moving)
+        if check_shards:
+            self._check_shard_files()
+        self._files = OpenShards(self.shard_paths, self.shard_counts, self.datasets)
+        self._jitter: Optional[SampleColorJitter] = None
+
+    def _check_views(self, stereo: bool, mvobj_mask: bool, mvobj_ignore: Optional[bool]) -> bool:
+        """Refuse views and masks the shards lack; return whether ``mvobj_ignore`` is returned."""
+        if stereo and STEREO_VIEW not in self.views:
+            raise ShardError(
+                "the shards have no stereo frames (monocular dataset); pass return_stereo=False", self.manifest_path
+            )
+        if mvobj_mask and MVOBJ_MASK not in self.datasets:
+            raise ShardError(
+                "the shards were built without masks (--no-masks); pass return_mvobj_mask=False", self.manifest_path
+            )
+        has_ignore = MVOBJ_IGNORE in self.datasets
+        if mvobj_ignore and not has_ignore:
+            raise ShardError(
+                "the shards carry no mvobj_ignore (build the masks with export.ignore_mask: true, then the shards)",
+                self.manifest_path,
+            )
+        return has_ignore and (mvobj_ignore if mvobj_ignore is not None else mvobj_mask)
+
+    def _index_samples(self, shards: list[dict], only_moving: bool) -> list[tuple[int, int]]:
+        """``(shard number, index in the shard)`` of each selected sample; a missing shard is an error."""
         for p in self.shard_paths:
             if not p.is_file():
                 raise ShardError("shard listed in the manifest is missing", p)
-        names = [s["name"] for s in manifest["sequences"]]
-        self.sequence_names = names
-        self._sequence_ids = sequence_ids(names)
-        self.samples: list[dict] = manifest["samples"]
-        self.targets_summary: dict = manifest.get("targets", {})
+        shard_of = {s["file"]: i for i, s in enumerate(shards)}
         index = []
         for s in self.samples:
             if only_moving and int(s["moving_pixels"]) <= 0:
@@ -224,16 +232,16 @@ class ShardDataset(Dataset):
                     self.manifest_path,
                 )
             index.append((shard_of[s["shard"]], int(s["index"])))
-        self._index = index
-        if check_shards:
-            for p, n in zip(self.shard_paths, self.shard_counts):
-                try:
-                    with h5py.File(p, "r") as h:
-                        check_shard_file(h, p, n, self.datasets)
-                except OSError as exc:
-                    raise ShardError(f"cannot open the shard: {exc}", p) from None
-        self._files = OpenShards(self.shard_paths, self.shard_counts, self.datasets)
-        self._jitter: Optional[SampleColorJitter] = None
+        return index
+
+    def _check_shard_files(self) -> None:
+        """Open every shard once to check its schema and shapes (bad files fail here, not in a worker)."""
+        for p, n in zip(self.shard_paths, self.shard_counts):
+            try:
+                with h5py.File(p, "r") as h:
+                    check_shard_file(h, p, n, self.datasets)
+            except OSError as exc:
+                raise ShardError(f"cannot open the shard: {exc}", p) from None
 
     # -------------------------------------------------------------- selection
 

@@ -220,21 +220,11 @@ def train(
     train_set, val_set, mask_metrics = open_datasets(cfg, spec, shards, val_shards)
     ratio = moving_pixel_ratio(cfg, spec, train_set)
     check_monitor(cfg, spec, mask_metrics)
-    model = build_model(cfg)
-    init = init if init is not None else cfg.init_from
-    if resume is None and init is not None:
-        loaded = checkpointing.load_init(model, Path(init), spec.requires_init)
-        log(f"started from {init} ({', '.join(loaded) or 'nothing'} loaded)")
-    model.to(device)
-    optimizer = build_optimizer(model, cfg.optimizer)
-    scheduler = build_scheduler(optimizer, cfg.optimizer)
-    amp = cfg.trainer.amp and device.type == "cuda"
-    if cfg.trainer.amp and not amp:
-        log("note: trainer.amp needs CUDA; training in float32")
-    scaler = torch.amp.GradScaler(device.type, enabled=amp)
-    best = math.inf if cfg.trainer.monitor_mode == "min" else -math.inf
-    state = TrainState(monitor_best=best)
+    start = init if init is not None else cfg.init_from
+    model = _initial_model(cfg, spec, start if resume is None else None, device, log)  # resume loads it all
+    optimizer, scheduler, scaler = _optimization(model, cfg, device, log)
     logs = RunLogs(out, cfg.trainer.tensorboard)
+    state = TrainState(monitor_best=math.inf if cfg.trainer.monitor_mode == "min" else -math.inf)
     if resume is not None:
         state = _resume(Path(resume), cfg, model, optimizer, scheduler, scaler)
         logs.resume_at(state.epoch, state.step)
@@ -263,6 +253,35 @@ def train(
         log=log,
     )
     return trainer.run()
+
+
+def _initial_model(
+    cfg: TrainConfig, spec: TrainingStage, init: Optional[PathLike], device: torch.device, log: Callable[[str], None]
+) -> MonoRecModel:
+    """The stage's model on ``device``, started from the checkpoint ``init`` when one is given.
+
+    Args:
+        cfg: the run's configuration.
+        spec: the stage (which modules ``init`` must provide).
+        init: the previous stage's checkpoint; None starts from ``build_model``'s weights.
+        device: where the model goes.
+        log: where the one-line message goes.
+    """
+    model = build_model(cfg)
+    if init is not None:
+        loaded = checkpointing.load_init(model, Path(init), spec.requires_init)
+        log(f"started from {init} ({', '.join(loaded) or 'nothing'} loaded)")
+    return model.to(device)
+
+
+def _optimization(model: MonoRecModel, cfg: TrainConfig, device: torch.device, log: Callable[[str], None]):
+    """``(optimizer, scheduler, grad scaler)`` of the run; mixed precision only on CUDA."""
+    optimizer = build_optimizer(model, cfg.optimizer)
+    scheduler = build_scheduler(optimizer, cfg.optimizer)
+    amp = cfg.trainer.amp and device.type == "cuda"
+    if cfg.trainer.amp and not amp:
+        log("note: trainer.amp needs CUDA; training in float32")
+    return optimizer, scheduler, torch.amp.GradScaler(device.type, enabled=amp)
 
 
 def _resume(path: Path, cfg: TrainConfig, model, optimizer, scheduler, scaler) -> TrainState:
