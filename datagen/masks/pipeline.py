@@ -329,84 +329,108 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
     ``export.ignore_mask``). Index consumes the export of every frame; a
     frame whose export failed is left out of ``index_mask.json``.
     """
-    offsets = tuple(frame_offsets(config.data.frame_count))
-    moving_inputs = [StageInput("depth")]
-    if config.moving.occlusion != "none":
-        moving_inputs.append(StageInput("depth", offsets, optional=True))
-    if config.moving.pooling == "instance" or config.moving.far_frames:
-        moving_inputs.append(StageInput("instances"))
-    if config.moving.silhouette:
-        moving_inputs.append(StageInput("instances", offsets, optional=True))
-    neighbours = match_neighbours(config)  # optional: sequence ends, failed neighbours
-    export_inputs = [StageInput("match")]
-    if config.export.previews:
-        export_inputs += [StageInput(s) for s in ("instances", "depth", "moving")]
-    elif config.export.ignore_mask:
-        export_inputs.append(StageInput("instances"))
     return [
-        StageSpec(
-            "instances",
-            (),
-            ("data", "instances", "runtime.seed", "workflow.threads"),
-            compute_instances,
-            save_instances,
-            load_instances,
-            version=STAGE_VERSION,
-            source_files=instance_files,
-        ),
-        StageSpec(
-            "depth",
-            (),
-            ("data", "cost_volume", "depth", "workflow.threads"),
-            compute_depth,
-            save_depth,
-            load_depth,
-            version=DEPTH_STAGE_VERSION,
-            source_files=view_files,
-        ),
-        StageSpec(
-            "moving",
-            tuple(moving_inputs),
-            ("data", "perceptual", "moving", "cost_volume.inv_depth_min_max", "runtime.seed", "workflow.threads"),
-            compute_moving,
-            save_moving,
-            load_moving,
-            version=STAGE_VERSION,
-            source_files=moving_files,
-        ),
-        StageSpec(
-            "match",
-            (
-                StageInput("instances"),
-                StageInput("moving"),
-                StageInput("instances", neighbours, optional=True),
-                StageInput("moving", neighbours, optional=True),
-            ),
-            ("match", "moving.min_evidence_pixels", "moving.ratio_over"),
-            compute_match,
-            save_decision,
-            load_decision,
-            version=STAGE_VERSION,
-        ),
-        StageSpec(
-            EXPORT_STAGE,
-            tuple(export_inputs),
-            tuple(f.name for f in dataclasses.fields(PipelineConfig)),  # aux files carry the whole config's hash
-            compute_export,
-            save_json,
-            load_json,
-            suffix=".json",
-            version=EXPORT_VERSION,
-        ),
-        StageSpec(
-            INDEX_STAGE,
-            (StageInput(EXPORT_STAGE, optional=True),),
-            (),
-            compute_index,
-            save_json,
-            load_json,
-            suffix=".json",
-            scope=SEQUENCE_SCOPE,
-            version=EXPORT_VERSION,
-        ),
+        _instances_spec(),
+        _depth_spec(),
+        _moving_spec(config),
+        _match_spec(config),
+        _export_spec(config),
+        _index_spec(),
     ]
+
+
+def _instances_spec() -> StageSpec:
+    return StageSpec(
+        "instances",
+        (),
+        ("data", "instances", "runtime.seed", "workflow.threads"),
+        compute_instances,
+        save_instances,
+        load_instances,
+        version=STAGE_VERSION,
+        source_files=instance_files,
+    )
+
+
+def _depth_spec() -> StageSpec:
+    return StageSpec(
+        "depth",
+        (),
+        ("data", "cost_volume", "depth", "workflow.threads"),
+        compute_depth,
+        save_depth,
+        load_depth,
+        version=DEPTH_STAGE_VERSION,
+        source_files=view_files,
+    )
+
+
+def _moving_spec(config: PipelineConfig) -> StageSpec:
+    offsets = tuple(frame_offsets(config.data.frame_count))
+    inputs = [StageInput("depth")]
+    if config.moving.occlusion != "none":
+        inputs.append(StageInput("depth", offsets, optional=True))
+    if config.moving.pooling == "instance" or config.moving.far_frames:
+        inputs.append(StageInput("instances"))
+    if config.moving.silhouette:
+        inputs.append(StageInput("instances", offsets, optional=True))
+    return StageSpec(
+        "moving",
+        tuple(inputs),
+        ("data", "perceptual", "moving", "cost_volume.inv_depth_min_max", "runtime.seed", "workflow.threads"),
+        compute_moving,
+        save_moving,
+        load_moving,
+        version=STAGE_VERSION,
+        source_files=moving_files,
+    )
+
+
+def _match_spec(config: PipelineConfig) -> StageSpec:
+    neighbours = match_neighbours(config)  # optional: sequence ends, failed neighbours
+    return StageSpec(
+        "match",
+        (
+            StageInput("instances"),
+            StageInput("moving"),
+            StageInput("instances", neighbours, optional=True),
+            StageInput("moving", neighbours, optional=True),
+        ),
+        ("match", "moving.min_evidence_pixels", "moving.ratio_over"),
+        compute_match,
+        save_decision,
+        load_decision,
+        version=STAGE_VERSION,
+    )
+
+
+def _export_spec(config: PipelineConfig) -> StageSpec:
+    inputs = [StageInput("match")]
+    if config.export.previews:
+        inputs += [StageInput(s) for s in ("instances", "depth", "moving")]
+    elif config.export.ignore_mask:
+        inputs.append(StageInput("instances"))
+    return StageSpec(
+        EXPORT_STAGE,
+        tuple(inputs),
+        tuple(f.name for f in dataclasses.fields(PipelineConfig)),  # aux files carry the whole config's hash
+        compute_export,
+        save_json,
+        load_json,
+        suffix=".json",
+        version=EXPORT_VERSION,
+    )
+
+
+def _index_spec() -> StageSpec:
+    return StageSpec(
+        INDEX_STAGE,
+        (StageInput(EXPORT_STAGE, optional=True),),
+        (),
+        compute_index,
+        save_json,
+        load_json,
+        suffix=".json",
+        scope=SEQUENCE_SCOPE,
+        version=EXPORT_VERSION,
+    )

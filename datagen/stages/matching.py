@@ -262,38 +262,12 @@ def match_frame(
     accepted = np.zeros(len(inst), bool)
     for i in range(len(inst)):
         own = current.ratio(i)
-        ratios = [own] if own is not None else []
-        found: list[Optional[tuple[int, float]]] = []
-        found_ratios: list[Optional[float]] = []
-        for frames, index, iou in sides:
-            j = int(index[0, i])
-            if j < 0:
-                found.append(None)
-                found_ratios.append(None)
-                continue
-            r = frames[0].ratio(j)
-            found.append((int(frames[0].instances.ids[j]), float(iou[0, i])))
-            found_ratios.append(r)
-            if r is not None:
-                ratios.append(r)
-        track = []
-        for frames, index, iou in sides:
-            for s in range(1, len(frames)):
-                j = int(index[s, i])
-                if j < 0:
-                    break
-                r = frames[s].ratio(j)
-                track.append(TrackMatch(frames[s].frame_id, int(frames[s].instances.ids[j]), float(iou[s, i]), r))
-                if r is not None:
-                    ratios.append(r)
+        found, found_ratios = _nearest_matches(sides, i)
+        track = _track_matches(sides, i)
+        ratios = [r for r in (own, *found_ratios, *(m.moving_ratio for m in track)) if r is not None]
         mean = float(np.mean(ratios)) if ratios else None
-        if mean is None:
-            decision = UNDECIDED
-        elif mean > moving_ratio_threshold:
-            decision = MOVING
-            accepted[i] = True
-        else:
-            decision = STATIC
+        decision = UNDECIDED if mean is None else MOVING if mean > moving_ratio_threshold else STATIC
+        accepted[i] = decision == MOVING
         records.append(
             InstanceRecord(
                 id=int(inst.ids[i]),
@@ -314,6 +288,35 @@ def match_frame(
         )
     mask = inst.masks[accepted].any(axis=0) if accepted.any() else np.zeros(inst.masks.shape[1:], bool)
     return MatchResult(mask=mask, records=tuple(records))
+
+
+def _nearest_matches(sides: list, i: int) -> tuple[list, list]:
+    """Instance ``i``'s match in t-1 and in t+1: ``([(id, iou) or None] * 2, [its moving ratio or None] * 2)``."""
+    found: list[Optional[tuple[int, float]]] = []
+    ratios: list[Optional[float]] = []
+    for frames, index, iou in sides:
+        j = int(index[0, i])
+        if j < 0:
+            found.append(None)
+            ratios.append(None)
+            continue
+        found.append((int(frames[0].instances.ids[j]), float(iou[0, i])))
+        ratios.append(frames[0].ratio(j))
+    return found, ratios
+
+
+def _track_matches(sides: list, i: int) -> list[TrackMatch]:
+    """Instance ``i``'s linked matches beyond t+-1 on each side, outwards, up to the first frame without one."""
+    track = []
+    for frames, index, iou in sides:
+        for s in range(1, len(frames)):
+            j = int(index[s, i])
+            if j < 0:
+                break
+            track.append(
+                TrackMatch(frames[s].frame_id, int(frames[s].instances.ids[j]), float(iou[s, i]), frames[s].ratio(j))
+            )
+    return track
 
 
 def decide_keyframe(

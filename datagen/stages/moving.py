@@ -38,13 +38,14 @@ The stage is a pure function of images, poses, depths and a perceptual error
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping, Optional
 
 import numpy as np
 import torch
 
 from datagen.config import MovingConfig
-from datagen.stages.moving_depth_criterion import depth_criterion, depth_ratio
+from datagen.stages.moving_depth_criterion import DepthCriterion, depth_criterion, depth_ratio
 from datagen.stages.moving_errors import stereo_error, temporal_error, texture_gate
 from datagen.stages.moving_far import FarViews, far_decisions, far_evidence
 from datagen.stages.moving_occlusion import occlusion_masks, occlusion_validity
@@ -91,6 +92,57 @@ def moving_evidence(
         raise ValueError(f"frame {views.frame_id}: the moving stage needs at least one temporal frame")
     if (moving.pooling == "instance" or moving.far_frames) and instances is None:
         raise ValueError("moving.pooling is 'instance' (or moving.far_frames is on) but no instances were given")
+    c = _pixel_criteria(views, depth, perceptual, moving, neighbour_depths)
+    criteria = (c.e1 > perceptual.stereo_threshold, c.e2 > perceptual.temporal_threshold, c.test.holds)
+    is_moving, evidence = combine_votes(
+        criteria, (c.ok1, c.ok2, c.ok3), min_votes=moving.min_votes, min_valid=moving.min_valid_criteria
+    )
+    if moving.pooling == "instance":
+        extra = []
+        if moving.silhouette:
+            hidden = None if c.occluded is None else c.occluded.cpu().numpy()
+            extra.append(silhouette_criterion(views, depth, instances, neighbour_instances, hidden, moving))
+        thresholds = (perceptual.stereo_threshold, perceptual.temporal_threshold, c.test.threshold)
+        is_moving, evidence = pool_instances(
+            is_moving, evidence, (c.e1, c.e2, c.test.value), (c.ok1, c.ok2, c.ok3), instances, thresholds, moving, extra
+        )
+    if moving.far_frames:
+        decided = _far_decided(views, far, instances, moving, inverse_depth_range)
+        is_moving, evidence = far_decisions(is_moving, evidence, instances, decided)
+    return MovingEvidence(
+        stereo_error=c.e1.astype(np.float32),
+        stereo_valid=c.ok1,
+        temporal_error=c.e2.astype(np.float32),
+        temporal_valid=c.ok2,
+        depth_ratio=c.ratio,
+        ratio_valid=c.ok3,
+        moving=is_moving,
+        evidence=evidence,
+    )
+
+
+@dataclass
+class _Criteria:
+    """The three per-pixel criteria of a keyframe before voting: errors, their validity, the depth test."""
+
+    e1: np.ndarray
+    ok1: np.ndarray
+    e2: np.ndarray
+    ok2: np.ndarray
+    ratio: np.ndarray
+    ok3: np.ndarray
+    test: DepthCriterion
+    occluded: Optional[torch.Tensor]
+
+
+def _pixel_criteria(
+    views: KeyframeViews,
+    depth: DepthMaps,
+    perceptual: PerceptualBackend,
+    moving: MovingConfig,
+    neighbour_depths: Optional[Mapping[int, DepthMaps]],
+) -> _Criteria:
+    """Stereo and temporal perceptual errors, the depth ratio and test, with the occlusion and texture gates."""
     occlude = moving.occlusion == "static_depth"
     with torch.no_grad():
         occluded = (
@@ -106,43 +158,29 @@ def moving_evidence(
     if occlude:
         ok1, ok3 = occlusion_validity(ok1, ok2, ok3)
     test = depth_criterion(depth, ratio, ok3, moving)
-    criteria = (e1 > perceptual.stereo_threshold, e2 > perceptual.temporal_threshold, test.holds)
-    is_moving, evidence = combine_votes(
-        criteria, (ok1, ok2, ok3), min_votes=moving.min_votes, min_valid=moving.min_valid_criteria
-    )
-    if moving.pooling == "instance":
-        extra = []
-        if moving.silhouette:
-            hidden = None if occluded is None else occluded.cpu().numpy()
-            extra.append(silhouette_criterion(views, depth, instances, neighbour_instances, hidden, moving))
-        thresholds = (perceptual.stereo_threshold, perceptual.temporal_threshold, test.threshold)
-        is_moving, evidence = pool_instances(
-            is_moving, evidence, (e1, e2, test.value), (ok1, ok2, ok3), instances, thresholds, moving, extra
-        )
-    if moving.far_frames:
-        if inverse_depth_range is None:
-            raise ValueError("moving.far_frames needs the inverse-depth range of the sweeps")
-        decided = far_evidence(
-            views,
-            far if far is not None else FarViews(),
-            instances,
-            inverse_depth_range=inverse_depth_range,
-            steps=moving.far_steps,
-            min_flow=moving.far_min_flow,
-            min_margin=moving.far_min_margin,
-            min_pixels=moving.far_min_pixels,
-            max_pixels=moving.far_max_pixels,
-            min_width=moving.far_min_width,
-            threshold=moving.far_ratio_threshold,
-        )
-        is_moving, evidence = far_decisions(is_moving, evidence, instances, decided)
-    return MovingEvidence(
-        stereo_error=e1.astype(np.float32),
-        stereo_valid=ok1,
-        temporal_error=e2.astype(np.float32),
-        temporal_valid=ok2,
-        depth_ratio=ratio,
-        ratio_valid=ok3,
-        moving=is_moving,
-        evidence=evidence,
+    return _Criteria(e1, ok1, e2, ok2, ratio, ok3, test, occluded)
+
+
+def _far_decided(
+    views: KeyframeViews,
+    far: Optional[FarViews],
+    instances: Optional[Instances],
+    moving: MovingConfig,
+    inverse_depth_range: Optional[tuple[float, float]],
+):
+    """The far-frame evidence's per-instance decisions (``moving.far_frames``)."""
+    if inverse_depth_range is None:
+        raise ValueError("moving.far_frames needs the inverse-depth range of the sweeps")
+    return far_evidence(
+        views,
+        far if far is not None else FarViews(),
+        instances,
+        inverse_depth_range=inverse_depth_range,
+        steps=moving.far_steps,
+        min_flow=moving.far_min_flow,
+        min_margin=moving.far_min_margin,
+        min_pixels=moving.far_min_pixels,
+        max_pixels=moving.far_max_pixels,
+        min_width=moving.far_min_width,
+        threshold=moving.far_ratio_threshold,
     )
