@@ -7,7 +7,7 @@ from typing import Sequence
 import torch
 from torch import nn
 
-from monorec.layers import LEAKY_SLOPE, ConvReLU2, Refine, padded_conv3x3
+from monorec.layers import LEAKY_SLOPE, ConvReLU2, Refine, channels_last_on_cpu, padded_conv3x3
 
 
 class DepthModule(nn.Module):
@@ -61,7 +61,11 @@ class DepthModule(nn.Module):
         self.predictors = nn.ModuleList(padded_conv3x3(ch, 1) for ch in (dec[0], dec[1], dec[2], dec[5]))
 
     def forward(
-        self, cost_volume: torch.Tensor, keyframe: torch.Tensor, image_features: Sequence[torch.Tensor]
+        self,
+        cost_volume: torch.Tensor,
+        keyframe: torch.Tensor,
+        image_features: Sequence[torch.Tensor],
+        channels_last: bool = False,
     ) -> list[torch.Tensor]:
         """Predict the depth code p at four scales.
 
@@ -69,6 +73,9 @@ class DepthModule(nn.Module):
             cost_volume: (B, D, H, W), already multiplied by (1 - cv_mask).
             keyframe: (B, 3, H, W) in [-0.5, 0.5].
             image_features: The five ResNet maps of the keyframe.
+            channels_last: Run the convolutions channels-last on the CPU
+                (:func:`~monorec.layers.channels_last_on_cpu`): faster, the
+                outputs differ by float rounding.
 
         Returns:
             Four (B, 1, H/s, W/s) maps ``p = |tanh(.)|`` in [0, 1] for s = 1, 2,
@@ -76,6 +83,8 @@ class DepthModule(nn.Module):
             (:func:`to_inverse_depth`).
         """
         x = torch.cat([cost_volume, keyframe], dim=1)
+        if channels_last:  # the features too: each concatenation then keeps one layout
+            x, image_features = channels_last_on_cpu(x), [channels_last_on_cpu(f) for f in image_features]
         skips = []
         for block in self.enc:
             x = block(x)

@@ -15,6 +15,18 @@ from torch import nn
 LEAKY_SLOPE = 0.1
 
 
+def channels_last_on_cpu(x: torch.Tensor) -> torch.Tensor:
+    """``x`` (B, C, H, W) channels-last if it is on the CPU, else ``x`` itself.
+
+    Channels-last is oneDNN's own layout: there the DepthModule's forward and
+    backward passes take about 20% less time than on the default layout, which
+    oneDNN reorders at every convolution. The values of ``x`` are unchanged;
+    convolution outputs differ by float rounding (another summation order),
+    so the modules use it only when asked (MonoRecModel: in training mode).
+    """
+    return x.contiguous(memory_format=torch.channels_last) if x.device.type == "cpu" else x
+
+
 class SameConv2d(nn.Conv2d):
     """``nn.Conv2d`` with TensorFlow "same" padding: output size ceil(input / stride).
 

@@ -8,12 +8,25 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from monorec.layers import ConvReLU, Upconv
+from monorec.layers import ConvReLU, Upconv, channels_last_on_cpu
 
 
 def _enc_block(in_channels: int, out_channels: int, pool: bool) -> nn.Sequential:
     layers = [nn.MaxPool2d(kernel_size=2)] if pool else []
     return nn.Sequential(*layers, ConvReLU(in_channels, out_channels, 3), ConvReLU(out_channels, out_channels, 3))
+
+
+def _max_over_frames(x: torch.Tensor, n_frames: int) -> torch.Tensor:
+    """(F * B, C, H, W), frame-major, -> (B, C, H, W) maximum over the F frames.
+
+    Two frames (the usual case) take an elementwise maximum, much faster than
+    ``amax`` on a channels-last tensor; it has the same values and, at ties,
+    the same gradient (half to each frame).
+    """
+    if n_frames == 2:
+        first, second = x.chunk(2)
+        return torch.maximum(first, second)
+    return x.unflatten(0, (n_frames, x.shape[0] // n_frames)).amax(dim=0)
 
 
 class MaskModule(nn.Module):
@@ -64,30 +77,39 @@ class MaskModule(nn.Module):
         self.classifier = nn.Sequential(nn.Conv2d(dec[3], 1, kernel_size=1), nn.Sigmoid())
 
     def forward(
-        self, single_frame_cvs: Sequence[torch.Tensor] | torch.Tensor, image_features: Sequence[torch.Tensor]
+        self,
+        single_frame_cvs: Sequence[torch.Tensor] | torch.Tensor,
+        image_features: Sequence[torch.Tensor],
+        channels_last: bool = False,
     ) -> torch.Tensor:
         """Predict the mask.
 
         Args:
             single_frame_cvs: F tensors (B, D, H, W), or one (F, B, D, H, W).
             image_features: The five ResNet maps of the keyframe.
+            channels_last: Run the convolutions channels-last on the CPU
+                (:func:`~monorec.layers.channels_last_on_cpu`): faster, the
+                outputs differ by float rounding.
 
         Returns:
             (B, 1, H, W) mask in [0, 1]; 1 = moving (the cost volume is ignored there).
         """
         cvs = single_frame_cvs if isinstance(single_frame_cvs, torch.Tensor) else torch.stack(list(single_frame_cvs))
-        n_frames, b = cvs.shape[:2]
+        n_frames = cvs.shape[0]
         if not self.use_cv:
             cvs = torch.zeros_like(cvs)
         if not self.use_features:
             image_features = [torch.zeros_like(f) for f in image_features]
         # All frames go through the shared encoder as one batch.
         x = cvs.flatten(0, 1)
+        layout = channels_last_on_cpu if channels_last else lambda t: t
+        x, image_features = layout(x), [layout(f) for f in image_features]
         skips = []
         for block in self.enc:
             x = block(x)
-            pooled = x.unflatten(0, (n_frames, b)).amax(dim=0)
-            skips.append(F.dropout(pooled, training=self.training))
+            pooled = _max_over_frames(x, n_frames)
+            # Dropout draws its mask in memory order: drawn on the default layout, a seed gives the same mask.
+            skips.append(layout(F.dropout(pooled.contiguous(), training=True)) if self.training else pooled)
         # NOTE: the official decoder starts from the dropped-out deepest skip and
         # concatenates (skip, ResNet feature, upsampled) in this order.
         x = self.dec[0][0](torch.cat([skips[4], image_features[3]], dim=1))

@@ -179,7 +179,8 @@ class MonoRecModel(nn.Module):
         if cv_mask is not None:
             cost_volume = (1 - cv_mask) * cost_volume
         features = self.image_features(keyframe) if image_features is None else image_features
-        return [to_inverse_depth(p, self.inv_depth_min_max) for p in self.depth_module(cost_volume, keyframe, features)]
+        p = self.depth_module(cost_volume, keyframe, features, channels_last=self.training)
+        return [to_inverse_depth(x, self.inv_depth_min_max) for x in p]
 
     def predict_mask(
         self,
@@ -189,7 +190,7 @@ class MonoRecModel(nn.Module):
     ) -> torch.Tensor:
         """Run the MaskModule: (B, 1, H, W) moving-object probability."""
         features = self.image_features(keyframe) if image_features is None else image_features
-        return self.att_module(single_frame_cvs, features)
+        return self.att_module(single_frame_cvs, features, channels_last=self.training)
 
     def forward(self, sample: dict) -> dict:
         """Official forward pass.
@@ -228,7 +229,9 @@ class MonoRecModel(nn.Module):
         out["cv_mask"] = self._cv_mask(out)
         if self.mode != Mode.MASK:
             out["cost_volume"] = (1 - out["cv_mask"]) * out["cost_volume"]
-            p = self.depth_module(out["cost_volume"], out["keyframe"], out["image_features"])
+            p = self.depth_module(
+                out["cost_volume"], out["keyframe"], out["image_features"], channels_last=self.training
+            )
             out["predicted_inverse_depths"] = [to_inverse_depth(x, self.inv_depth_min_max) for x in p]
         if augment:
             self.augmenter.revert(out)
@@ -242,7 +245,7 @@ class MonoRecModel(nn.Module):
         keyframe = out["keyframe"]
         b, _, h, w = keyframe.shape
         if self.mode in (Mode.FULL, Mode.MASK):
-            return self.att_module(out["single_frame_cvs"], out["image_features"])
+            return self.att_module(out["single_frame_cvs"], out["image_features"], channels_last=self.training)
         if self.mode == Mode.DEPTH_AUX_MASK:
             return out["mvobj_mask"].clone().detach()
         if not self.training:
