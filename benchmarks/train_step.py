@@ -96,16 +96,17 @@ def stage_step(stage: str, sample: dict, target: torch.Tensor, device: torch.dev
     optimizer = build_optimizer(model, cfg.optimizer)
     ratio = MOVING_FRACTION if spec.uses_mask_loss else None
 
-    def step() -> float:
+    def step() -> tuple[float, float]:
+        """(wall, CPU) seconds of one step; CPU time (all threads) is the steadier on a shared machine."""
         if device.type == "cuda":
             torch.cuda.synchronize()
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         optimizer.zero_grad(set_to_none=True)
         spec.loss(spec.predict(model, sample), sample, target, cfg.loss, ratio)["loss"].backward()
         optimizer.step()
         if device.type == "cuda":
             torch.cuda.synchronize()
-        return time.perf_counter() - start
+        return time.perf_counter() - start, time.process_time() - start_cpu
 
     return step
 
@@ -113,7 +114,7 @@ def stage_step(stage: str, sample: dict, target: torch.Tensor, device: torch.dev
 def time_stage(stage: str, sample: dict, target: torch.Tensor, steps: int, device: torch.device) -> list[float]:
     step = stage_step(stage, sample, target, device)
     step()  # the first step warms up allocators and kernels
-    return [step() for _ in range(steps)]
+    return [step()[0] for _ in range(steps)]
 
 
 # ------------------------------------------------ this code against older code (--baseline-code)
@@ -133,7 +134,7 @@ def serve_steps(args: argparse.Namespace) -> None:
             step = None  # free the previous stage's model first
             step = stage_step(stage, sample, target, device)
             step()
-            seconds = 0.0
+            seconds = (0.0, 0.0)
         else:
             seconds = step()
         print(json.dumps(seconds), flush=True)
@@ -154,7 +155,7 @@ class StepProcess:
             text=True,
         )
 
-    def ask(self, line: str) -> float:
+    def ask(self, line: str) -> list[float]:
         self.proc.stdin.write(line + "\n")
         self.proc.stdin.flush()
         reply = self.proc.stdout.readline()
@@ -175,7 +176,8 @@ def compare(args: argparse.Namespace) -> None:
         f"{args.steps} alternating steps each after 1 warm-up; new = {codes['new']}, old = {codes['old']}"
     )
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
-    print(f"{'stage':<18} {'new s':>8} {'old s':>8} {'new/old':>8}")
+    print("wall and CPU (all threads) seconds per step, medians")
+    print(f"{'stage':<18} {'new s':>8} {'old s':>8} {'new/old':>8} {'new CPU':>8} {'old CPU':>8} {'new/old':>8}")
     procs = {name: StepProcess(code, args) for name, code in codes.items()}
     try:
         for stage in args.stages:
@@ -185,8 +187,14 @@ def compare(args: argparse.Namespace) -> None:
             for i in range(args.steps):
                 for name in ("new", "old") if i % 4 in (0, 3) else ("old", "new"):  # ABBA
                     times[name].append(procs[name].ask(""))
-            new, old = (statistics.median(times[name]) for name in ("new", "old"))
-            print(f"{stage:<18} {new:>8.3f} {old:>8.3f} {new / old:>8.3f}", flush=True)
+            new, old, new_cpu, old_cpu = (
+                statistics.median(t[i] for t in times[name]) for i in (0, 1) for name in ("new", "old")
+            )
+            print(
+                f"{stage:<18} {new:>8.3f} {old:>8.3f} {new / old:>8.3f} "
+                f"{new_cpu:>8.3f} {old_cpu:>8.3f} {new_cpu / old_cpu:>8.3f}",
+                flush=True,
+            )
     finally:
         for proc in procs.values():
             proc.close()

@@ -53,7 +53,7 @@ class DepthModule(nn.Module):
                     ConvReLU2(enc[0] + dec[3], dec[4], 3),
                     nn.ZeroPad2d(1),
                     nn.Conv2d(dec[4], dec[5], 3),
-                    nn.LeakyReLU(LEAKY_SLOPE),
+                    nn.LeakyReLU(LEAKY_SLOPE, inplace=True),
                 ),
             ]
         )

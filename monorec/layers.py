@@ -13,6 +13,8 @@ import torch.nn.functional as F
 from torch import nn
 
 LEAKY_SLOPE = 0.1
+# The activations run in place on their convolution's fresh output (one full-size tensor less per layer to
+# page in); the gradient is then taken from the output, whose sign is the input's (slope > 0): the same values.
 
 
 def channels_last_on_cpu(x: torch.Tensor) -> torch.Tensor:
@@ -57,7 +59,7 @@ class ConvReLU(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C_in, H, W) -> (B, C_out, ceil(H / stride), ceil(W / stride))."""
-        return F.leaky_relu(self.conv(x), LEAKY_SLOPE)
+        return F.leaky_relu(self.conv(x), LEAKY_SLOPE, inplace=True)
 
 
 class ConvReLU2(nn.Module):
@@ -73,7 +75,9 @@ class ConvReLU2(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C_in, H, W) -> (B, C_out, ceil(H / stride), ceil(W / stride))."""
-        return F.leaky_relu(self.conv_x(F.leaky_relu(self.conv_y(x), LEAKY_SLOPE)), LEAKY_SLOPE)
+        return F.leaky_relu(
+            self.conv_x(F.leaky_relu(self.conv_y(x), LEAKY_SLOPE, inplace=True)), LEAKY_SLOPE, inplace=True
+        )
 
 
 class Upconv(nn.Module):
@@ -101,7 +105,7 @@ class Refine(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C_in, H, W) -> (B, C_out, 2H, 2W)."""
-        return F.leaky_relu(self.conv2d_t(x), LEAKY_SLOPE)[..., 1:-1, 1:-1]
+        return F.leaky_relu(self.conv2d_t(x), LEAKY_SLOPE, inplace=True)[..., 1:-1, 1:-1]
 
 
 def padded_conv3x3(in_channels: int, out_channels: int) -> nn.Sequential:

@@ -35,15 +35,25 @@ def window_mean(t: torch.Tensor) -> torch.Tensor:
     Written as sums of shifted slices (the window is symmetric: one centre,
     four edge and four corner weights), which on the CPU is several times
     faster than a depthwise convolution and works for any leading dimensions.
+    The sums run in place on their own temporaries (fewer fresh tensors to
+    page in), in the order of ``C m + E (h + u + d) + K (h' + h'')``.
+
+    The window is symmetric and zero-padded, so this linear map is its own
+    adjoint: the gradient of ``window_mean(t)`` is ``window_mean`` of the
+    output's gradient.
     """
     p = F.pad(t, (1, 1, 1, 1))
     horizontal = p[..., :, :-2] + p[..., :, 2:]  # left + right neighbours, (..., H + 2, W)
     middle = p[..., :, 1:-1]
-    return (
-        CENTRE * middle[..., 1:-1, :]
-        + EDGE * (horizontal[..., 1:-1, :] + middle[..., :-2, :] + middle[..., 2:, :])
-        + CORNER * (horizontal[..., :-2, :] + horizontal[..., 2:, :])
-    )
+    out = CENTRE * middle[..., 1:-1, :]
+    edges = horizontal[..., 1:-1, :] + middle[..., :-2, :]
+    edges += middle[..., 2:, :]
+    edges *= EDGE
+    out += edges
+    corners = horizontal[..., :-2, :] + horizontal[..., 2:, :]
+    corners *= CORNER
+    out += corners
+    return out
 
 
 def ssim_reference(y: torch.Tensor) -> SsimReference:
@@ -71,6 +81,76 @@ def ssim_error_against(x: torch.Tensor, ref: SsimReference) -> torch.Tensor:
     return (1 - ssim).clamp(0, 1) / 2
 
 
+class PhotometricError(torch.autograd.Function):
+    """``photometric_error_against(x, ref, w)`` as one autograd node with the gradient for ``x`` by hand.
+
+    The forward pass is :func:`ssim_error_against` and the L1 term operation
+    for operation (the same values, bit for bit), in place where it can be.
+    Autograd through that formula keeps about twenty full-size tensors per
+    call and runs a zero-filled slice backward for every shifted sum of the
+    windows; by hand the backward pass is one window mean of three maps.
+
+    With the window moments mu_x = W x, W x^2, W xy and SSIM = A B / (C D)
+    (A = 2 mu_x mu_y + C1, B = 2 sigma_xy + C2, C = mu_x^2 + mu_y^2 + C1,
+    D = sigma_x + sigma_y + C2):
+
+        dS/dmu_x = 2 mu_y (B - A) / (C D) + 2 mu_x S (1/D - 1/C)
+        dS/dW x^2 = -S / D,  dS/dW xy = 2 A / (C D)
+
+    and, W being its own adjoint (:func:`window_mean`),
+    ``dx = W g_mu + 2 x W g_xx + y W g_xy`` plus the L1 term's ``sign(x - y)``.
+    ``ref`` gets no gradient.
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, ref: SsimReference, ssim_weight: float) -> torch.Tensor:
+        """(..., 1, H, W) error of x (..., C, H, W) in [0, 1]; see :func:`photometric_error`."""
+        moments = window_mean(torch.stack(torch.broadcast_tensors(x, x * x, x * ref.y)))
+        mu_x, sigma_x, sigma_xy = moments.unbind(0)  # W x, W x^2, W xy; the last two become (co)variances
+        mu_x2 = mu_x * mu_x
+        sigma_x -= mu_x2
+        sigma_xy -= mu_x * ref.mu
+        a = 2 * mu_x
+        a *= ref.mu
+        a += C1
+        b = sigma_xy.mul_(2).add_(C2)
+        c = mu_x2.add_(ref.mu * ref.mu).add_(C1)
+        d = sigma_x.add_(ref.sigma).add_(C2)
+        den = c * d
+        ssim = a * b
+        ssim /= den
+        error = 1 - ssim
+        if ctx.needs_input_grad[0]:
+            inside = (error >= 0) & (error <= 1)  # where the clamp below passes the gradient
+            coef = _ssim_coefficients(mu_x, ref.mu, a, b, c, d, den, ssim)
+            coef *= inside.to(coef.dtype).mul_(-ssim_weight / (2 * x.shape[-3]))  # d pe / d SSIM
+        error = error.clamp_(0, 1).div_(2).mean(-3, keepdim=True)
+        diff = x - ref.y
+        if ctx.needs_input_grad[0]:
+            ctx.save_for_backward(x, ref.y, coef, diff.sign().mul_((1 - ssim_weight) / x.shape[-3]))
+        return error.mul_(ssim_weight).add_(diff.abs_().mean(-3, keepdim=True).mul_(1 - ssim_weight))
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        """The gradient for ``x`` only."""
+        x, y, coef, l1_coef = ctx.saved_tensors
+        moments = window_mean(coef * grad)  # W^T = W
+        dx = torch.addcmul(moments[0], x, moments[1], value=2)
+        dx.addcmul_(y, moments[2]).addcmul_(grad, l1_coef)
+        return dx.sum_to_size(x.shape), None, None
+
+
+def _ssim_coefficients(mu_x, mu_y, a, b, c, d, den, ssim) -> torch.Tensor:
+    """(3, ...) derivatives of SSIM = a b / den (den = c d) by the moments W x, W x^2, W xy."""
+    coef = ssim.new_empty((3, *ssim.shape))
+    d_mu = torch.sub(b, a, out=coef[0]).div_(den).mul_(mu_y)
+    d_mu += (d.reciprocal() - c.reciprocal()).mul_(ssim).mul_(mu_x)
+    d_mu *= 2
+    torch.div(ssim, d, out=coef[1]).neg_()
+    torch.div(a, den, out=coef[2]).mul_(2)
+    return coef
+
+
 def loss_ssim_error(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     """Per-channel SSIM error of the official loss, ``clamp(1 - SSIM, 0, 1) / 2``.
 
@@ -85,10 +165,17 @@ def loss_ssim_error(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
 
 
 def photometric_error_against(x: torch.Tensor, ref: SsimReference, ssim_weight: float) -> torch.Tensor:
-    """:func:`photometric_error` against a precomputed reference; (..., 1, H, W)."""
-    ssim = ssim_error_against(x, ref).mean(-3, keepdim=True)
-    l1 = (x - ref.y).abs().mean(-3, keepdim=True)
-    return ssim_weight * ssim + (1 - ssim_weight) * l1
+    """:func:`photometric_error` against a precomputed reference; (..., 1, H, W).
+
+    Computed by :class:`PhotometricError` (the values of :func:`ssim_error_against`
+    and the L1 term, bit for bit, and an analytic gradient for ``x``) unless the
+    reference itself needs a gradient.
+    """
+    if torch.is_grad_enabled() and any(t.requires_grad for t in ref):
+        ssim = ssim_error_against(x, ref).mean(-3, keepdim=True)
+        l1 = (x - ref.y).abs().mean(-3, keepdim=True)
+        return ssim_weight * ssim + (1 - ssim_weight) * l1
+    return PhotometricError.apply(x, ref, ssim_weight)
 
 
 def photometric_error(x: torch.Tensor, y: torch.Tensor, ssim_weight: float) -> torch.Tensor:
