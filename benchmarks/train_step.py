@@ -168,6 +168,26 @@ class StepProcess:
         self.proc.wait()
 
 
+def alternate_steps(stage: str, codes: dict[str, Path], args: argparse.Namespace) -> dict[str, list]:
+    """(wall, CPU) seconds of ``args.steps`` steps of each code, alternating (ABBA).
+
+    Each stage gets fresh processes, as a training run of one stage would: the
+    memory allocator's state after other stages changes step times by up to 30%.
+    """
+    procs = {name: StepProcess(code, args) for name, code in codes.items()}
+    try:
+        for proc in procs.values():
+            proc.ask(stage)
+        times = {name: [] for name in procs}
+        for i in range(args.steps):
+            for name in ("new", "old") if i % 4 in (0, 3) else ("old", "new"):
+                times[name].append(procs[name].ask(""))
+        return times
+    finally:
+        for proc in procs.values():
+            proc.close()
+
+
 def compare(args: argparse.Namespace) -> None:
     """Time this code and ``args.baseline_code`` alternately, stage by stage; print medians and their ratio."""
     codes = {"new": Path(__file__).resolve().parents[1], "old": args.baseline_code.resolve()}
@@ -178,26 +198,16 @@ def compare(args: argparse.Namespace) -> None:
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print("wall and CPU (all threads) seconds per step, medians")
     print(f"{'stage':<18} {'new s':>8} {'old s':>8} {'new/old':>8} {'new CPU':>8} {'old CPU':>8} {'new/old':>8}")
-    procs = {name: StepProcess(code, args) for name, code in codes.items()}
-    try:
-        for stage in args.stages:
-            for proc in procs.values():
-                proc.ask(stage)
-            times = {name: [] for name in procs}
-            for i in range(args.steps):
-                for name in ("new", "old") if i % 4 in (0, 3) else ("old", "new"):  # ABBA
-                    times[name].append(procs[name].ask(""))
-            new, old, new_cpu, old_cpu = (
-                statistics.median(t[i] for t in times[name]) for i in (0, 1) for name in ("new", "old")
-            )
-            print(
-                f"{stage:<18} {new:>8.3f} {old:>8.3f} {new / old:>8.3f} "
-                f"{new_cpu:>8.3f} {old_cpu:>8.3f} {new_cpu / old_cpu:>8.3f}",
-                flush=True,
-            )
-    finally:
-        for proc in procs.values():
-            proc.close()
+    for stage in args.stages:
+        times = alternate_steps(stage, codes, args)
+        new, old, new_cpu, old_cpu = (
+            statistics.median(t[i] for t in times[name]) for i in (0, 1) for name in ("new", "old")
+        )
+        print(
+            f"{stage:<18} {new:>8.3f} {old:>8.3f} {new / old:>8.3f} "
+            f"{new_cpu:>8.3f} {old_cpu:>8.3f} {new_cpu / old_cpu:>8.3f}",
+            flush=True,
+        )
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 

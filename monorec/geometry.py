@@ -215,19 +215,52 @@ def warp_frame(
     """
     if frame_intrinsics is None:
         frame_intrinsics = keyframe_intrinsics
-    b, _, h, w = depth.shape
-    hf, wf = frame.shape[-2:]
-    points = backproject(depth, keyframe_intrinsics)
-    pixels, z = project(points, frame_intrinsics, relative_pose(frame_pose, keyframe_pose))
-    pixels = pixels.transpose(1, 2).reshape(b, h, w, 2)
-    warped = F.grid_sample(
-        frame, normalize_pixels(pixels, hf, wf), mode="bilinear", padding_mode="zeros", align_corners=False
-    )
-    u, v = pixels[..., 0], pixels[..., 1]
-    tol = INSIDE_TOLERANCE
-    inside = (u >= -tol) & (u <= wf - 1 + tol) & (v >= -tol) & (v <= hf - 1 + tol)
-    valid = inside & (z.reshape(b, h, w) > 0) & (depth[:, 0] > 0)
-    return warped, valid.unsqueeze(1)
+    h, w = depth.shape[-2:]
+    warp = FrameWarp(keyframe_pose, frame_pose, keyframe_intrinsics, frame_intrinsics, h, w)
+    return warp(frame, depth)
+
+
+class FrameWarp:
+    """:func:`warp_frame` for fixed poses and intrinsics: the rays and the projection are computed once.
+
+    Calling it with ``(frame, depth)`` gives what :func:`warp_frame` gives, bit
+    for bit (the same operations); a multi-scale loss warps the same frames
+    with several depth maps.
+
+    Args:
+        keyframe_pose, frame_pose, keyframe_intrinsics, frame_intrinsics: (B, 4, 4)
+            as :func:`warp_frame` (``frame_intrinsics`` required).
+        height, width: the keyframe depth map's size H, W.
+    """
+
+    def __init__(
+        self,
+        keyframe_pose: torch.Tensor,
+        frame_pose: torch.Tensor,
+        keyframe_intrinsics: torch.Tensor,
+        frame_intrinsics: torch.Tensor,
+        height: int,
+        width: int,
+    ):
+        self.rays = pixel_rays(keyframe_intrinsics, height, width)  # (B, 3, H*W), as backproject
+        self.projection = (frame_intrinsics @ relative_pose(frame_pose, keyframe_pose))[:, :3, :]  # as project
+
+    def __call__(self, frame: torch.Tensor, depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(warped, valid)`` of :func:`warp_frame` for a (B, C, H_f, W_f) frame and a (B, 1, H, W) depth."""
+        b, _, h, w = depth.shape
+        hf, wf = frame.shape[-2:]
+        points = self.rays * depth.reshape(b, 1, h * w)
+        cam = self.projection[:, :, :3] @ points + self.projection[:, :, 3:]
+        z = cam[:, 2:3]
+        pixels = (cam[:, :2] / (z + PROJECTION_EPS)).transpose(1, 2).reshape(b, h, w, 2)
+        warped = F.grid_sample(
+            frame, normalize_pixels(pixels, hf, wf), mode="bilinear", padding_mode="zeros", align_corners=False
+        )
+        u, v = pixels[..., 0], pixels[..., 1]
+        tol = INSIDE_TOLERANCE
+        inside = (u >= -tol) & (u <= wf - 1 + tol) & (v >= -tol) & (v <= hf - 1 + tol)
+        valid = inside & (z.reshape(b, h, w) > 0) & (depth[:, 0] > 0)
+        return warped, valid.unsqueeze(1)
 
 
 def warp_frame_to_depths(

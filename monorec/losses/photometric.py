@@ -13,12 +13,13 @@ The error itself is :func:`monorec.losses.image_error.photometric_error`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 import torch
 
-from monorec.geometry import warp_frame
+from monorec.geometry import FrameWarp
 from monorec.losses.image_error import photometric_error_against, ssim_reference
+from monorec.ssim import Buffers
 
 IMAGE_SHIFT = 0.5  # network images are in [-0.5, 0.5]; the errors are taken in [0, 1]
 INSIDE = 0.5  # a warped border mask above this counts as inside the frame
@@ -49,13 +50,54 @@ def stereo_view(sample: dict) -> View:
     return View(sample["stereoframe"], sample["stereoframe_pose"], sample["stereoframe_intrinsics"])
 
 
+@dataclass(frozen=True)
+class WarpedViews:
+    """V views warped into the keyframe with one depth map; (V, B, 1, H, W) each.
+
+    Attributes:
+        errors: photometric errors of the warped views.
+        in_frame: bool, the warp lands inside the view's frame.
+        in_border: bool, it lands inside the frame's border (None without a border).
+        not_automasked: bool, the warped error is not above the unwarped one
+            (None without auto-masking).
+    """
+
+    errors: torch.Tensor
+    in_frame: torch.Tensor
+    in_border: Optional[torch.Tensor]
+    not_automasked: Optional[torch.Tensor]
+
+    def view_errors(self, views: slice = slice(None), *, automask: bool = True, border: bool = True) -> torch.Tensor:
+        """(B, V', H, W) errors of ``views``, +inf where a view does not count: outside its frame,
+        outside its border (``border``, if the warp has one), auto-masked (``automask``, if computed).
+        """
+        valid = self.in_frame[views]
+        if border and self.in_border is not None:
+            valid = valid & self.in_border[views]
+        if automask and self.not_automasked is not None:
+            valid = valid & self.not_automasked[views]
+        errors = torch.where(valid, self.errors[views], torch.full_like(self.errors[views], float("inf")))
+        return errors.flatten(1, 2).transpose(0, 1)
+
+    def min_error(
+        self, views: slice = slice(None), *, automask: bool = True, border: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-pixel minimum of :meth:`view_errors` over the views: ``(error, valid)``, (B, 1, H, W)
+        each; the error is 0 where no view counts, ``valid`` is True where at least one does.
+        """
+        error = self.view_errors(views, automask=automask, border=border).min(1, keepdim=True).values
+        valid = torch.isfinite(error)
+        return torch.where(valid, error, torch.zeros_like(error)), valid
+
+
 class Reprojection:
     """Warps a fixed set of views into the keyframe, for any keyframe depth.
 
     What does not depend on the depth is computed once: the stacked views
-    (with a border channel), the keyframe's SSIM statistics and, for
-    auto-masking, the errors of the unwarped views. A multi-scale loss
-    builds one and calls it per scale.
+    (with a border channel), the keyframe's pixel rays and each view's
+    projection, the keyframe's SSIM statistics and, for auto-masking, the
+    errors of the unwarped views. A multi-scale loss builds one and calls it
+    per scale; the photometric errors reuse one set of scratch tensors.
 
     Args:
         sample: the sample dict (``keyframe``, ``keyframe_pose``, ``keyframe_intrinsics``).
@@ -76,46 +118,44 @@ class Reprojection:
             inner[..., border : h - border, border : w - border] = 1
             images = torch.cat([images, inner.expand(images.shape[0], -1, -1, -1)], 1)
         self.images = images
-        self.keyframe_pose = sample["keyframe_pose"].repeat(self.v, 1, 1)
-        self.keyframe_intrinsics = sample["keyframe_intrinsics"].repeat(self.v, 1, 1)
-        self.poses = torch.cat([view.pose for view in views])
-        self.intrinsics = torch.cat([view.intrinsics for view in views])
+        self.warp = FrameWarp(
+            sample["keyframe_pose"].repeat(self.v, 1, 1),
+            torch.cat([view.pose for view in views]),
+            sample["keyframe_intrinsics"].repeat(self.v, 1, 1),
+            torch.cat([view.intrinsics for view in views]),
+            h,
+            w,
+        )
         self.reference = ssim_reference(keyframe)
+        self.buffers = Buffers()
         self.identity = None
         if automask:
             with torch.no_grad():
                 unwarped = images[:, :3].reshape(self.v, b, 3, h, w)
-                self.identity = photometric_error_against(unwarped, self.reference, ssim_weight)
+                self.identity = photometric_error_against(unwarped, self.reference, ssim_weight, self.buffers)
+
+    def warped(self, inv_depth: torch.Tensor) -> WarpedViews:
+        """The views warped with ``inv_depth`` (B, 1, H, W, 1/m) and their errors."""
+        b, h, w = self.shape
+        warped, valid = self.warp(self.images, (1 / inv_depth).repeat(self.v, 1, 1, 1))
+        in_border = warped[:, 3:].reshape(self.v, b, 1, h, w) > INSIDE if self.border > 0 else None
+        errors = photometric_error_against(
+            warped[:, :3].reshape(self.v, b, 3, h, w), self.reference, self.ssim_weight, self.buffers
+        )
+        not_automasked = None if self.identity is None else ~(self.identity < errors)
+        return WarpedViews(errors, valid.reshape(self.v, b, 1, h, w), in_border, not_automasked)
 
     def errors(self, inv_depth: torch.Tensor) -> torch.Tensor:
         """(B, V, H, W) errors of the views warped with ``inv_depth`` (B, 1, H, W, 1/m);
         +inf where a view does not count (outside the frame or its border, auto-masked).
         """
-        b, h, w = self.shape
-        warped, valid = warp_frame(
-            self.images,
-            (1 / inv_depth).repeat(self.v, 1, 1, 1),
-            self.keyframe_pose,
-            self.poses,
-            self.keyframe_intrinsics,
-            self.intrinsics,
-        )
-        if self.border > 0:
-            valid = valid & (warped[:, 3:] > INSIDE)
-        warped, valid = warped[:, :3].reshape(self.v, b, 3, h, w), valid.reshape(self.v, b, 1, h, w)
-        errors = photometric_error_against(warped, self.reference, self.ssim_weight)
-        if self.identity is not None:
-            valid = valid & ~(self.identity < errors)
-        errors = torch.where(valid, errors, torch.full_like(errors, float("inf")))
-        return errors.reshape(self.v, b, h, w).transpose(0, 1)
+        return self.warped(inv_depth).view_errors()
 
     def min_error(self, inv_depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-pixel minimum over the views: ``(error, valid)``, (B, 1, H, W) each; the
         error is 0 where no view counts, ``valid`` is True where at least one does.
         """
-        error = self.errors(inv_depth).min(1, keepdim=True).values
-        valid = torch.isfinite(error)
-        return torch.where(valid, error, torch.zeros_like(error)), valid
+        return self.warped(inv_depth).min_error()
 
 
 def reprojection_errors(

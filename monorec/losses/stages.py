@@ -189,16 +189,17 @@ def depth_refinement_loss(
     size, terms = target.shape[-2:], {}
     moving = mask.detach().float() > w.mask_threshold
     r = moving.float().mean()
-    outside = Reprojection(sample, _self_views(sample, w), ssim_weight=w.ssim_weight, automask=w.automask)
-    inside = Reprojection(
-        sample, [stereo_view(sample)], ssim_weight=w.ssim_weight, automask=False, border=w.stereo_border
-    )
+    # One warp for both regions: the stereo frame (last) is warped once, with its border for the inside.
+    views = temporal_views(sample) + [stereo_view(sample)]
+    outside = slice(0, len(_self_views(sample, w)))
+    warps = Reprojection(sample, views, ssim_weight=w.ssim_weight, automask=w.automask, border=w.stereo_border)
     total = target.new_zeros(())
     for s, (pred, prior) in enumerate(zip(inv_depths, static)):
         d = upsample(pred.float(), size, w.upsample)
         d_s = upsample(prior.detach().float(), size, w.upsample)
-        e_out, v_out = outside.min_error(d)
-        e_in, v_in = inside.min_error(d)
+        warped = warps.warped(d)
+        e_out, v_out = warped.min_error(outside, border=False)
+        e_in, v_in = warped.min_error(slice(-1, None), automask=False)
         photo = (1 - r) * masked_mean(e_out, v_out & ~moving) + r * masked_mean(e_in, v_in & moving)
         err, known = sparse_depth_errors(d, target)
         sparse = (1 - r) * masked_mean(err, known & ~moving)
