@@ -4,9 +4,9 @@ Two implementations fuse the same frames of a ``datagen synth`` sequence
 (its GT depth and GT moving masks stand in for D_t^S and the aux masks, so
 that the timing is the fusion alone and no build-masks run is needed):
 
-* ``streaming``: this project's (:func:`datagen.cloud.fusion.frame_cloud`,
-  :class:`monorec.ply.PlyWriter`): per frame, select, back-project, append to
-  the body file; the header and body are joined at the end;
+* ``streaming``: this project's (:func:`monorec.cloud_fusion.frame_points` of
+  :func:`datagen.cloud.run_frames.run_frame`, :class:`monorec.ply.PlyWriter`): per frame, select,
+  back-project, append to the body file; the header and body are joined at the end;
 * ``voxel``: streaming with ``--voxel 0.05`` (one key per point written is kept);
 * ``official``: the official ``create_pointcloud.py`` / ``PLYSaver`` way,
   re-implemented step by step: the same selection and back-projection, every
@@ -40,10 +40,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from datagen.cloud.fusion import frame_cloud
+from datagen.cloud.run_frames import run_frame
 from datagen.config import load_pipeline_config
 from datagen.readers import open_sequence
 from datagen.synth import synthesize
+from monorec.cloud_fusion import frame_points
 from monorec.geometry import backproject
 from monorec.ply import PlyWriter
 from monorec.pointcloud import CloudOptions, keep_pixels
@@ -77,7 +78,7 @@ def fuse_streaming(dataset: Path, reader, frames: int, out: Path, times: list, v
         for f in range(frames):
             start = time.perf_counter()
             depth, moving, image, k, pose = inputs(dataset, f, reader)
-            writer.add(*frame_cloud(depth, depth > 0, moving, image, k, pose, options))
+            writer.add(*frame_points(run_frame(f, depth, depth > 0, moving, image, k, pose), options))
             times.append(time.perf_counter() - start)
             times.append(("rss", rss_mb()))
     times.append(("rss", rss_mb()))
@@ -149,9 +150,10 @@ def command_seconds(masks: Path, dataset: Path, work: Path) -> tuple[float, int,
     start = time.perf_counter()
     assert main(argv + ["--out", str(work / "cmd.ply")]) == 0
     seconds = time.perf_counter() - start
+    from datagen.out.mask_files import list_masks
     from monorec.ply import read_ply
 
-    frames = len(list((masks / "sequences" / "00" / "mvobj_mask").glob("*.npy")))
+    frames = len(list_masks(masks, "00"))
     return seconds / frames, frames, len(read_ply(work / "cmd.ply"))
 
 

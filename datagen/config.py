@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
 from base import load_config, section, setting
+from datagen.out.names import AUX_DIR, IGNORE_DIR
 from monorec import CostVolumeConfig, RuntimeConfig
 
 # --------------------------------------------------------------------------- data
@@ -352,9 +353,9 @@ class MatchConfig:
 class ExportConfig:
     """What the mask export writes besides the masks."""
 
-    previews: bool = setting(True, "write aux/<frame>.png previews")
+    previews: bool = setting(True, f"write {AUX_DIR}/<frame>.png previews")
     ignore_mask: bool = setting(
-        False, "also write mvobj_ignore/<frame>.npy: the pixels of undecided instances (not in the mask)"
+        False, f"also write {IGNORE_DIR}/<frame>.npy: the pixels of undecided instances (not in the mask)"
     )
 
 

@@ -8,6 +8,7 @@
 * Another package is imported only through its top level, by the names its ``__all__``
   lists; each top-level ``__all__`` is exactly what code outside the package imports from it.
 * No public class name defined in two modules.
+* Every file name under OUT (the ``build-masks`` output folder) is spelled in one module, ``datagen.out.names``.
 * Files cited in code and docs exist in the repository.
 """
 
@@ -199,6 +200,45 @@ def test_no_public_class_defined_twice():
             if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
                 where[node.name].append(name)
     assert not {cls: mods for cls, mods in where.items() if len(mods) > 1}
+
+
+OUT_NAMES_MODULE = "datagen.out.names"
+# Names only OUT has: no string of any product package spells them outside OUT_NAMES_MODULE.
+OUT_ONLY_NAMES = (
+    "summary.json",
+    "record.json",
+    "report.html",
+    "pointcloud.json",
+    "evaluation.json",
+    "run-config.yaml",
+    "index_mask.json",
+)
+# Names OUT shares with other layers: the engine's default report name (workflows), the official sample key and
+# shard dataset (monorec); datagen spells them only in OUT_NAMES_MODULE.
+OUT_SHARED_NAMES = ("run-report.json", "mvobj_mask", "mvobj_ignore")
+
+
+def _strings(tree: ast.AST) -> list[tuple[int, str]]:
+    """``(line, text)`` of every string constant but docstrings (and other bare string statements)."""
+    bare = {id(node.value) for node in ast.walk(tree) if isinstance(node, ast.Expr)}
+    return [
+        (node.lineno, node.value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in bare
+    ]
+
+
+def test_out_file_names_are_spelled_in_one_module():
+    names = importlib.import_module(OUT_NAMES_MODULE)
+    spelled = {v for k, v in vars(names).items() if k.isupper() and isinstance(v, str)}
+    assert set(OUT_ONLY_NAMES + OUT_SHARED_NAMES) <= spelled
+    bad = []
+    for module, tree in TREES.items():
+        if module == OUT_NAMES_MODULE:
+            continue
+        checked = OUT_ONLY_NAMES + (OUT_SHARED_NAMES if _package(module) == "datagen" else ())
+        bad += [(module, line, text) for line, text in _strings(tree) for name in checked if name in text]
+    assert not bad
 
 
 CITED = re.compile(

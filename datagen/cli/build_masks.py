@@ -2,7 +2,7 @@
 
 Validates everything first (sequence names, config, dataset metadata,
 stereo, instance PNGs, weights, depth checkpoint: exit code 2, nothing
-written), then holds OUT's lock (:mod:`datagen.masks.out_lock`) and runs the
+written), then holds OUT's lock (:mod:`datagen.out.lock`) and runs the
 six stages of :mod:`datagen.masks.pipeline` through :func:`workflows.run_stages`
 (cached and resumable; ``--workers 0`` in this process, otherwise dask).
 OUT is checked against its record (``OUT/record.json``,
@@ -16,6 +16,7 @@ path and errno.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -23,18 +24,16 @@ from pathlib import Path
 
 from base import EXIT_FAILED, CommandError, config_hash, describe_os_error, parse_frames
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
-from datagen.masks import outputs
 from datagen.masks.checks import check_all
 from datagen.masks.export import EXPORT_STAGE, OUTPUT_STAGES, backends
-from datagen.masks.out_lock import hold_out_lock
 from datagen.masks.output_book import REPORT_OWNER, OutputBook
 from datagen.masks.pipeline import STAGES, mask_specs, plan_frames
-from datagen.masks.record import record_path
-from datagen.masks.run_config import run_config_path
-from datagen.masks.summary import FrameProblem, RunSummary
+from datagen.out import names
+from datagen.out.lock import hold_out_lock
+from datagen.out.summary import FrameProblem, RunSummary
 from datagen.readers import open_sequences
 from datagen.readers.names import check_sequence_name
-from datagen.report.html_page import finish_run
+from datagen.report.writer import finish_run
 from datagen.run_resources import run_context
 from workflows import (
     FAILED,
@@ -60,8 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "build-masks",
         help="make auxiliary moving-object masks (official MonoRec layout)",
         description="Instances, temporal and static depth, perceptual errors, the 2-of-3 moving-pixel rule and "
-        "temporal matching; writes OUT/sequences/<seq>/mvobj_mask/*.npy, index_mask.json, aux/*.json and "
-        "previews, and OUT/summary.json (docs/mask-layout.md).",
+        f"temporal matching; writes OUT/{names.SEQUENCES_DIR}/<seq>/{names.MASK_DIR}/*.npy, {names.INDEX_MASK_FILE}, "
+        f"{names.AUX_DIR}/*.json and previews, and OUT/{names.SUMMARY_NAME} (docs/mask-layout.md).",
     )
     add_dataset_options(p)
     add_config_options(p)
@@ -79,7 +78,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--verify",
         action="store_true",
-        help="compare the SHA-256 of every file in OUT with OUT/record.json, not only sizes (rewrites what differs)",
+        help=f"compare the SHA-256 of every file in OUT with OUT/{names.RECORD_NAME}, not only sizes "
+        "(rewrites what differs)",
     )
     add_cluster_options(p)
     p.set_defaults(func=run)
@@ -133,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
     # Workers get absolute paths: they may not share this process's working directory.
     context = run_context(Path(args.dataset).absolute(), [r.name for r in readers], cfg, out.absolute(), device)
     options = run_options_from_args(args, cfg.workflow.retries, cfg.workflow.work_dir)
+    options = dataclasses.replace(options, report_path=names.run_report_path(out.absolute()))  # OUT names its files
     specs = mask_specs(cfg)
     check_options(specs, options)  # an unknown --force stage: exit code 2 before OUT is created
     for problem in skipped:
@@ -151,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
             hooks = RunHooks(check_cached=book.check, prepare=book.prepare, finish=finish)
             report = run_stages(specs, plan, context, cluster, options, hooks=hooks)
             report_html = finish_run(out, cfg)  # OUT/run-config.yaml and OUT/report.html
-            book.record.put_written(REPORT_OWNER, [run_config_path(out), report_html], book.config_hash)
+            book.record.put_written(REPORT_OWNER, [names.run_config_path(out), report_html], book.config_hash)
             book.record.save()
     except OSError as exc:
         print(
@@ -206,17 +207,19 @@ def format_summary(summary: RunSummary, out: Path, book: OutputBook) -> str:
     per_frame = d["stage_seconds_per_frame"]
     times = ", ".join(f"{k} {v:.2f}" for k, v in per_frame.items()) or "nothing computed"
     lines = [
-        f"masks         {d['frames']} frames in {out / outputs.SEQUENCES_DIR} (mvobj_mask/, index_mask.json, aux/)",
+        f"masks         {d['frames']} frames in {names.sequences_dir(out)} "
+        f"({names.MASK_DIR}/, {names.INDEX_MASK_FILE}, {names.AUX_DIR}/)",
         f"instances     {d['instances']} seen: {d['accepted']} moving, {d['static']} static, "
         f"{d['undecided']} undecided",
         f"s per frame   {times}",
-        f"summary       {outputs.summary_path(out)}",
-        f"record        {record_path(out)} ({len(book.record.files)} files; {book.check.checked} output tasks checked, "
+        f"summary       {names.summary_path(out)}",
+        f"record        {names.record_path(out)} ({len(book.record.files)} files; "
+        f"{book.check.checked} output tasks checked, "
         f"{info['outputs_rewritten']} rewritten, {info['outputs_removed']} stale files removed)",
     ]
     if info["cache_entries_repaired"]:
         lines.append(
-            f"repaired      {info['cache_entries_repaired']} corrupt cache entries recomputed (run-report.json)"
+            f"repaired      {info['cache_entries_repaired']} corrupt cache entries recomputed ({names.RUN_REPORT_NAME})"
         )
     if d["skipped"]:
         lines.append(

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from datagen.masks import outputs
 from datagen.masks.evaluation import evaluate_masks
-from datagen.report.contents import save_evaluation
-from datagen.report.html_page import write_report
+from datagen.out import names
+from datagen.out.evaluation_file import save_evaluation
+from datagen.report.writer import write_report
 
 # Figures are printed for instance-frames of at least this many pixels (as the
 # acceptance test, docs/mask-rule.md) and for every size.
@@ -45,10 +45,9 @@ def run_step(step: int, dataset: Path, out: Path, config: Path, overrides: Seque
         argv += ["--set", item]
     code = build_masks.run(build_parser().parse_args(argv))
     if code != 0:
-        raise CommandError(f"build-masks failed (exit code {code}); see {outputs.summary_path(masks)}")
-    seq = outputs.sequence_dir(masks, sequence)
-    print(f"    masks:    {seq / outputs.MASK_DIR} (+ {seq / (outputs.INDEX_MASK_NAME + '.json')})")
-    print(f"    previews: {seq / outputs.AUX_DIR}/<frame>.png (decisions in <frame>.json)")
+        raise CommandError(f"build-masks failed (exit code {code}); see {names.summary_path(masks)}")
+    print(f"    masks:    {names.mask_dir(masks, sequence)} (+ {names.index_mask_path(masks, sequence)})")
+    print(f"    previews: {names.aux_dir(masks, sequence)}/<frame>.png (decisions in <frame>.json)")
     print(f"[{step + 1}] evaluate against the ground truth")
     result = evaluate_masks(masks, dataset, [sequence], min_pixels=DEMO_MIN_PIXELS)
     f = result.overall.figures()

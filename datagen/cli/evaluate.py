@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base import CommandError, write_bytes_atomic
+from base import CommandError
 from datagen.masks.evaluation import GroundTruthError, evaluate_masks, format_table
-from datagen.masks.outputs import canonical_json
+from datagen.out.evaluation_file import write_evaluation
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,6 +48,6 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     print(format_table(result))
     if args.json is not None:
-        write_bytes_atomic(args.json, canonical_json(result.to_json()).encode())
+        write_evaluation(args.json, result.to_json())
         print(f"figures written to {args.json}")
     return 0

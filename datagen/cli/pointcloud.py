@@ -17,17 +17,18 @@ from pathlib import Path
 from base import CommandError, Progress, config_hash
 from datagen.cli.build_masks import DEVICES, resolve_device
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
-from datagen.cloud.fusion import CloudError, CloudResult, cloud_frames, fuse_sequence
-from datagen.cloud.record import write_record
+from datagen.cloud.run_frames import CloudError, RunFrames, cloud_frames
 from datagen.cloud.static_depth import StaticDepth, StaticDepthError
 from datagen.config import PipelineConfig
-from datagen.masks.out_lock import hold_out_lock
-from datagen.masks.record import record_written
-from datagen.masks.run_config import recorded_config, run_config_path
-from datagen.masks.summary import read_summary
+from datagen.out.cloud_record import write_cloud_record
+from datagen.out.lock import hold_out_lock
+from datagen.out.names import SUMMARY_NAME, run_config_path
+from datagen.out.record import record_written
+from datagen.out.run_config import recorded_config
+from datagen.out.summary import read_summary
 from datagen.readers import open_sequences
-from datagen.report.html_page import write_report
-from monorec import add_cloud_options, cloud_options_from_args, read_ply, render_preview, write_preview
+from datagen.report.writer import write_report
+from monorec import add_cloud_options, cloud_lines, cloud_options_from_args, fuse_cloud, write_cloud_preview
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -72,7 +73,7 @@ def run_config(args: argparse.Namespace) -> PipelineConfig:
     if ran is not None and ran != config_hash(cfg):
         raise CommandError(
             f"--config/--set give config hash {config_hash(cfg)}, the run in {args.masks} used {ran} "
-            "(summary.json): pass the run's config"
+            f"({SUMMARY_NAME}): pass the run's config"
         )
     return cfg
 
@@ -97,33 +98,16 @@ def run(args: argparse.Namespace) -> int:
                     f"D_t^S of {depth.missing} of {len(frames)} frames is not in the cache: computing it",
                     file=sys.stderr,
                 )
-            with Progress("pointcloud", len(frames)) as bar:
-                result = fuse_sequence(
-                    reader, frames, depth, args.masks, options, args.out, lambda done, _: bar.update(done)
-                )
+            source = RunFrames(reader, frames, depth, args.masks, options.keep_moving)
+            with Progress("pointcloud", len(frames)) as bar, depth.session():
+                result = fuse_cloud(source, args.out, options, bar.update)
         except (CloudError, StaticDepthError) as exc:
             raise CommandError(str(exc)) from None
-        if args.preview is not None:
-            write_preview(args.preview, render_preview(read_ply(args.out), result.poses))
-        cloud_json = write_record(args.masks, result, options, args.out, args.preview, config_hash(cfg))
+        write_cloud_preview(result, args.out, args.preview)
+        cloud_json = write_cloud_record(
+            args.masks, result, depth.counts, options, args.out, args.preview, config_hash(cfg)
+        )
         report = write_report(args.masks)
         record_written(args.masks, "pointcloud", [cloud_json, args.out, report])
-    print(format_result(result, args.out, args.preview, report))
+    print("\n".join(cloud_lines(result, args.out, args.preview, source, per_frame=True) + [f"report        {report}"]))
     return 0
-
-
-def format_result(result: CloudResult, ply: Path, preview, report: Path) -> str:
-    """The lines ``datagen pointcloud`` prints."""
-    per_frame = result.seconds / max(len(result.frames), 1)
-    voxel = f" (of {result.offered} kept, one per voxel)" if result.offered != result.points else ""
-    lines = [
-        f"cloud         {result.points} points{voxel} in {ply}",
-        f"frames        {len(result.frames)} keyframes of sequence {result.sequence} "
-        f"({result.frames[0]}-{result.frames[-1]}); "
-        f"D_t^S {result.depth.cached} cached, {result.depth.computed} computed",
-        f"seconds       {result.seconds:.1f} ({per_frame:.2f} per frame)",
-    ]
-    if preview is not None:
-        lines.append(f"preview       {preview}")
-    lines.append(f"report        {report}")
-    return "\n".join(lines)

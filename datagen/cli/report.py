@@ -7,18 +7,19 @@ from pathlib import Path
 
 from base import CommandError
 from datagen.masks.evaluation import GroundTruthError
-from datagen.masks.out_lock import hold_out_lock
-from datagen.masks.record import record_written
-from datagen.report.contents import EVALUATION_NAME
-from datagen.report.html_page import write_report
+from datagen.out import names
+from datagen.out.lock import hold_out_lock
+from datagen.out.record import record_written
+from datagen.report.writer import write_report
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``datagen report`` to the subcommands."""
     p = sub.add_parser(
         "report",
-        help="write OUT/report.html: the run at a glance",
-        description="One self-contained HTML page (inline images, no script, no network) beside OUT/run-report.json: "
+        help=f"write OUT/{names.REPORT_PAGE_NAME}: the run at a glance",
+        description=f"One self-contained HTML page (inline images, no script, no network) beside "
+        f"OUT/{names.RUN_REPORT_NAME}: "
         "config and hash, per-stage tasks and times, instance decisions per class and sequence, up to 60 preview "
         "thumbnails linking to the full previews, the evaluation figures (with --gt, or an evaluate JSON saved in "
         "OUT) and the point-cloud preview of the last datagen pointcloud. build-masks writes it after every run.",
@@ -35,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     with hold_out_lock(args.out):
         try:
             path = write_report(args.out, args.gt)
-            record_written(args.out, "report-command", [path, args.out / EVALUATION_NAME])
+            record_written(args.out, "report-command", [path, names.evaluation_path(args.out)])
         except GroundTruthError as exc:
             raise CommandError(str(exc)) from None
     print(f"report        {path}")

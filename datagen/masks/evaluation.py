@@ -40,7 +40,7 @@ from typing import Optional, Sequence
 import numpy as np
 from PIL import Image
 
-from datagen.masks import outputs
+from datagen.out import mask_files, names
 from datagen.readers.crop_resize import compute_crop_box, crop_resize_labels
 
 GT_FORMAT = "monorec-datagen-gt"
@@ -262,22 +262,22 @@ def evaluate_masks(
         raise GroundTruthError(f"min_pixels must be >= 1, got {min_pixels}")
     pred_root, gt_root = Path(pred_root), Path(gt_root)
     if sequences is None:
-        folder = pred_root / outputs.SEQUENCES_DIR
-        sequences = (
-            sorted(p.name for p in folder.iterdir() if (p / outputs.MASK_DIR).is_dir()) if folder.is_dir() else []
-        )
+        folder = names.sequences_dir(pred_root)
+        sequences = sorted(p.name for p in folder.iterdir() if (p / names.MASK_DIR).is_dir()) if folder.is_dir() else []
     if not sequences:
-        raise GroundTruthError(f"{pred_root}: no predicted masks (expected sequences/<seq>/mvobj_mask/*.npy)")
+        raise GroundTruthError(
+            f"{pred_root}: no predicted masks (expected {names.SEQUENCES_DIR}/<seq>/{names.MASK_DIR}/*.npy)"
+        )
     result = MaskEvaluation(min_pixels=min_pixels)
     for seq in sequences:
-        predicted = outputs.list_masks(pred_root, seq)
+        predicted = mask_files.list_masks(pred_root, seq)
         if not predicted:
-            raise GroundTruthError(f"{outputs.sequence_dir(pred_root, seq) / outputs.MASK_DIR}: no predicted masks")
+            raise GroundTruthError(f"{names.mask_dir(pred_root, seq)}: no predicted masks")
         truth = gt_frames(gt_root, seq)
         states = read_states(gt_root, seq)
         counts = Counts()
         for frame_id in sorted(set(predicted) & set(truth)):
-            pred = outputs.load_mask_file(predicted[frame_id])
+            pred = mask_files.load_mask_file(predicted[frame_id])
             gt = _to_size(np.load(truth[frame_id], allow_pickle=False).astype(bool), pred.shape)
             labels = read_labels(gt_root, seq, frame_id, pred.shape)
             counts.add(frame_counts(pred, gt, labels, states, min_pixels))

@@ -12,8 +12,8 @@ written by every worker at once; the per-sequence task only reads the
 per-frame results (a few hundred bytes each) and writes ``index_mask.json``.
 
 Each result lists the files its task wrote with their sizes and SHA-256
-(:func:`datagen.masks.record.write_files`): the run's record of OUT is built
-from them, and a rerun checks OUT against it (:mod:`datagen.masks.record`).
+(:func:`datagen.out.record.write_files`): the run's record of OUT is built
+from them, and a rerun checks OUT against it (:mod:`datagen.out.record`).
 To add a per-frame output file, add its path and bytes in :func:`frame_files`:
 writing, recording and checking follow.
 """
@@ -27,8 +27,8 @@ import numpy as np
 
 from base import config_hash
 from datagen.config import PipelineConfig
-from datagen.masks import outputs
-from datagen.masks.record import write_files
+from datagen.out import aux_files, mask_files, names
+from datagen.out.record import write_files
 from datagen.run_resources import sequence_reader
 from datagen.stages.matching import undecided_pixels
 from datagen.stages.types import FrameDecision
@@ -70,17 +70,17 @@ def frame_files(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> dict
     out = Path(ctx.out_dir)
     decision: FrameDecision = inputs[("match", frame_id)]
     extra = {"backends": backends(cfg), "config_hash": config_hash(cfg)}
-    doc = outputs.aux_document(sequence, frame_id, decision.result, decision.previous, decision.next, extra)
+    doc = aux_files.aux_document(sequence, frame_id, decision.result, decision.previous, decision.next, extra)
     files = {
-        outputs.mask_path(out, sequence, frame_id): outputs.mask_bytes(decision.result.mask, cfg.data.target_size),
-        outputs.aux_json_path(out, sequence, frame_id): outputs.aux_bytes(doc),
+        names.mask_path(out, sequence, frame_id): mask_files.mask_bytes(decision.result.mask, cfg.data.target_size),
+        names.aux_json_path(out, sequence, frame_id): aux_files.aux_bytes(doc),
     }
     if cfg.export.ignore_mask:
         ignore = undecided_pixels(decision.result, inputs[("instances", frame_id)])
-        files[outputs.ignore_path(out, sequence, frame_id)] = outputs.ignore_bytes(ignore, cfg.data.target_size)
+        files[names.ignore_path(out, sequence, frame_id)] = mask_files.ignore_bytes(ignore, cfg.data.target_size)
     if cfg.export.previews:
         image = preview(ctx, sequence, frame_id, decision, inputs)
-        files[outputs.preview_path(out, sequence, frame_id)] = outputs.preview_bytes(image, frame_id)
+        files[names.preview_path(out, sequence, frame_id)] = aux_files.preview_bytes(image, frame_id)
     return files
 
 
@@ -113,7 +113,7 @@ def compute_index(ctx: Any, sequence: str, frame_id: None, inputs: Mapping) -> d
     """
     out = Path(ctx.out_dir)
     index = {f: bool(inputs[(s, f)]["has_moving_object"]) for s, f in sorted(inputs) if s == EXPORT_STAGE}
-    files = write_files(out, {outputs.index_mask_path(out, sequence): outputs.index_mask_bytes(index)})
+    files = write_files(out, {names.index_mask_path(out, sequence): mask_files.index_mask_bytes(index)})
     return {"frames": len(index), "moving_frames": int(sum(index.values())), "files": files}
 
 

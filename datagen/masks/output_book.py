@@ -2,7 +2,7 @@
 
 * **check** (while the graph is built): a cached export or index task is
   current only when OUT holds what its result lists
-  (:class:`datagen.masks.record.RecordCheck`); otherwise it runs again.
+  (:class:`datagen.out.record.RecordCheck`); otherwise it runs again.
 * **prepare** (before any task runs): the files of the output tasks about to
   run are marked ``rewriting`` and the old ``summary.json`` is removed, then
   the record is saved. A run that dies from here on leaves a record that
@@ -23,10 +23,10 @@ from pathlib import Path
 from typing import Any, Optional
 
 from datagen.masks.export import OUTPUT_STAGES, result_files
-from datagen.masks.outputs import PathLike, summary_path
-from datagen.masks.record import PARTIAL, WRITTEN, OutputRecord, RecordCheck, relative_name, write_files
 from datagen.masks.stage_results import load_json
-from datagen.masks.summary import RunSummary, summary_bytes
+from datagen.out.names import PathLike, summary_path
+from datagen.out.record import PARTIAL, WRITTEN, OutputRecord, RecordCheck, relative_name, write_files
+from datagen.out.summary import RunSummary, summary_bytes
 from workflows import PENDING, CorruptCacheEntry, RunHooks, RunReport, TaskGraph, load_verified
 
 SUMMARY_OWNER = ("summary", None, None)

@@ -70,7 +70,7 @@ from datagen.masks.stage_results import (
     save_json,
     save_moving,
 )
-from datagen.masks.summary import FrameProblem
+from datagen.out.summary import FrameProblem
 from datagen.run_resources import sequence_reader
 from datagen.stages.matching import decide_keyframe
 from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence

@@ -16,7 +16,7 @@ that their threshold sits in the middle of the colour map (values from 0 to
 twice the threshold); without a threshold, from 0 to the 99th percentile.
 
 :func:`preview_grid` is pure (arrays in, an RGB array out);
-:func:`datagen.masks.outputs.write_preview` saves it.
+:func:`datagen.out.aux_files.preview_bytes` encodes it.
 """
 
 from __future__ import annotations

@@ -13,11 +13,11 @@ Every array file is an ``.npz`` read back with ``allow_pickle=False``; per stage
   field: ``stereo_error``, ``stereo_valid``, ``temporal_error``, ``temporal_valid``,
   ``depth_ratio``, ``ratio_valid``, ``moving``, ``evidence``.
 * match: :func:`save_decision`, npz: ``mask`` (H, W) bool; ``aux`` 0-d str, the JSON of
-  :func:`datagen.masks.outputs.aux_document` (instance records and ``neighbours``).
+  :func:`datagen.out.aux_files.aux_document` (instance records and ``neighbours``).
 * export: :func:`save_json`, JSON: the export's counters, sorted keys.
 
 The match result reuses the aux document (read back with
-:func:`datagen.masks.outputs.records_from_aux`), so instance records have one
+:func:`datagen.out.aux_files.records_from_aux`), so instance records have one
 serialisation. Its sequence and frame id are left blank ("" and 0): nothing
 reads them back, and the export writes the real ones to ``aux/<frame>.json``.
 
@@ -27,7 +27,7 @@ fsyncs the file and renames it over the cache name, so a cache name never
 holds a partial file. What the savers must do is write exactly the path they
 are given (no suffix appended: see :func:`_save_arrays`), and write the same
 bytes for the same result. The pipeline's final outputs are another matter:
-:mod:`datagen.masks.outputs` writes those atomically itself.
+:mod:`datagen.out` writes those atomically itself.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from datagen.masks import outputs
+from datagen.out import aux_files
 from datagen.stages.types import DepthMaps, FrameDecision, Instances, MatchResult, MovingEvidence
 
 
@@ -99,7 +99,7 @@ def load_moving(path: Path) -> MovingEvidence:
 
 def save_decision(result: FrameDecision, path: Path) -> None:
     """Write the aux mask and the aux document (records, neighbours) of one keyframe."""
-    doc = outputs.aux_document("", 0, result.result, result.previous, result.next)
+    doc = aux_files.aux_document("", 0, result.result, result.previous, result.next)
     _save_arrays(path, mask=result.result.mask, aux=np.array(json.dumps(doc)))
 
 
@@ -107,7 +107,7 @@ def load_decision(path: Path) -> FrameDecision:
     """The decision :func:`save_decision` wrote."""
     a = _load_arrays(path)
     doc = json.loads(str(a["aux"]))
-    result = MatchResult(a["mask"], outputs.records_from_aux(doc))
+    result = MatchResult(a["mask"], aux_files.records_from_aux(doc))
     return FrameDecision(result, doc["neighbours"]["prev"], doc["neighbours"]["next"])
 
 

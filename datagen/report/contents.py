@@ -1,4 +1,4 @@
-"""What the run report shows, read from a ``build-masks`` output folder.
+"""What the run report shows, read from a ``build-masks`` output folder through OUT's readers (:mod:`datagen.out`).
 
 Every part is optional, so a report can be made of any folder the run left
 (an interrupted run, an old layout without ``run-config.yaml``); a missing
@@ -6,17 +6,21 @@ part is shown as such on the page:
 
 | part | from |
 |---|---|
-| config and hash | ``OUT/run-config.yaml`` (:mod:`datagen.masks.run_config`), ``summary.json``'s ``info`` |
-| per-stage tasks and times | ``OUT/run-report.json`` (:mod:`workflows.report`), ``summary.json`` |
-| instance decisions per class and sequence | ``sequences/<seq>/aux/<frame>.json`` |
+| config and hash | ``OUT/run-config.yaml`` (:mod:`datagen.out.run_config`), ``summary.json``'s ``info`` |
+| per-stage tasks and times | ``OUT/run-report.json`` (the engine's, :mod:`datagen.out.report_files`) |
+| frames written, failures, skips | ``OUT/summary.json`` (:mod:`datagen.out.summary`) |
+| instance decisions per class and sequence | ``sequences/<seq>/aux/<frame>.json`` (:mod:`datagen.out.aux_files`) |
 | preview thumbnails | ``sequences/<seq>/aux/<frame>.png``, at most :data:`MAX_THUMBNAILS` evenly spaced |
-| evaluation figures | ``datagen evaluate`` against ``--gt`` (saved as ``OUT/evaluation.json``), or one saved in OUT |
-| point-cloud preview | ``OUT/pointcloud.json`` (:mod:`datagen.cloud.record`) naming a preview PNG that exists |
+| evaluation figures | given (``datagen report --gt``), or saved in OUT (:mod:`datagen.out.evaluation_file`) |
+| point-cloud preview | ``OUT/pointcloud.json`` (:mod:`datagen.out.cloud_record`) naming a preview PNG that exists |
+
+Stage times are the run report's only: ``summary.json`` keeps a copy of the
+task seconds, but the page takes them, and their share per frame written,
+from ``run-report.json``.
 """
 
 from __future__ import annotations
 
-import json
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,16 +28,15 @@ from typing import Optional
 
 import numpy as np
 
-from base import write_text_atomic
-from datagen.cloud.record import read_record
-from datagen.masks import outputs
-from datagen.masks.evaluation import GT_FORMAT, evaluate_masks
-from datagen.masks.run_config import run_config_path
-from datagen.masks.summary import read_summary
-from workflows import REPORT_NAME
+from datagen.out import names
+from datagen.out.aux_files import aux_frames, preview_frames, read_aux
+from datagen.out.cloud_record import read_cloud_record
+from datagen.out.evaluation_file import saved_evaluation
+from datagen.out.report_files import read_run_report
+from datagen.out.run_config import recorded_config_text
+from datagen.out.summary import read_summary
 
 MAX_THUMBNAILS = 60
-EVALUATION_NAME = "evaluation.json"  # where `datagen report --gt` saves the figures
 DECISIONS = ("moving", "static", "undecided")
 
 
@@ -44,7 +47,7 @@ class ReportContents:
     Attributes:
         out: the output folder.
         summary: ``summary.json`` (None when absent).
-        run_report: ``run-report.json`` (None when absent).
+        run_report: ``run-report.json`` (None when absent): status, times, and the stage statistics.
         config_text: the recorded config YAML (None when absent).
         decisions: (sequence, class) -> decision -> instance count.
         frames: sequence -> frames with an aux record.
@@ -75,10 +78,21 @@ class ReportContents:
         info = (self.summary or {}).get("info", {})
         return info.get("config_hash")
 
+    @property
+    def stages(self) -> dict[str, dict]:
+        """Stage name -> the run report's statistics (tasks by outcome, ``task_s``, ``wall_s``), in stage order."""
+        return (self.run_report or {}).get("stages", {})
+
+    def task_seconds_per_frame(self, stage: str) -> Optional[float]:
+        """A stage's task seconds over the frames written (None without them)."""
+        frames = (self.summary or {}).get("frames")
+        task_s = self.stages.get(stage, {}).get("task_s")
+        return task_s / frames if frames and task_s is not None else None
+
 
 def sequences_of(out: Path) -> list[str]:
     """The sequences that have a folder under ``OUT/sequences``."""
-    folder = Path(out) / outputs.SEQUENCES_DIR
+    folder = names.sequences_dir(out)
     return sorted(p.name for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
 
 
@@ -91,11 +105,9 @@ def evenly_spaced(items: list, limit: int = MAX_THUMBNAILS) -> list:
 
 
 def _decisions(contents: ReportContents, sequence: str) -> None:
-    folder = outputs.sequence_dir(contents.out, sequence) / outputs.AUX_DIR
-    frames = sorted(int(p.stem) for p in folder.glob("*.json") if p.stem.isdigit()) if folder.is_dir() else []
-    for frame_id in frames:
+    for frame_id in aux_frames(contents.out, sequence):
         try:
-            doc = outputs.read_aux(contents.out, sequence, frame_id)
+            doc = read_aux(contents.out, sequence, frame_id)
         except (ValueError, FileNotFoundError) as exc:
             contents.problems.append(str(exc))
             continue
@@ -103,42 +115,16 @@ def _decisions(contents: ReportContents, sequence: str) -> None:
         for record in doc.get("instances", []):
             counts = contents.decisions.setdefault((sequence, str(record["class"])), defaultdict(int))
             counts[str(record["decision"])] += 1
-    for frame_id in sorted(int(p.stem) for p in folder.glob("*.png") if p.stem.isdigit()) if folder.is_dir() else []:
-        contents.previews.append((sequence, frame_id, outputs.preview_path(contents.out, sequence, frame_id)))
+    for frame_id in preview_frames(contents.out, sequence):
+        contents.previews.append((sequence, frame_id, names.preview_path(contents.out, sequence, frame_id)))
 
 
-def saved_evaluation(out: Path) -> tuple[Optional[dict], str]:
-    """A ``datagen evaluate`` JSON saved in ``out`` (``evaluation.json`` first, then any ``*.json`` of that format)."""
-    candidates = [Path(out) / EVALUATION_NAME] + sorted(
-        p for p in Path(out).glob("*.json") if p.name != EVALUATION_NAME
-    )
-    for path in candidates:
-        if not path.is_file():
-            continue
-        try:
-            doc = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            continue
-        if isinstance(doc, dict) and doc.get("gt_format") == GT_FORMAT and "overall" in doc:
-            return doc, str(path)
-    return None, ""
-
-
-def save_evaluation(out: Path, evaluation: dict) -> Path:
-    """Save ``datagen evaluate`` figures (:meth:`MaskEvaluation.to_json`) as ``OUT/evaluation.json`` for the report."""
-    return write_text_atomic(Path(out) / EVALUATION_NAME, outputs.canonical_json(evaluation))
-
-
-def read_contents(out: Path, gt: Optional[Path] = None) -> ReportContents:
+def read_contents(out: Path, evaluation: Optional[tuple[dict, str]] = None) -> ReportContents:
     """Everything the report shows about the run in ``out``.
 
     Args:
         out: the ``build-masks`` output folder.
-        gt: a ground-truth root: the masks are evaluated against it and the
-            figures saved as ``OUT/evaluation.json``.
-
-    Raises:
-        datagen.masks.evaluation.GroundTruthError: ``gt`` is given but unusable.
+        evaluation: figures to show and where they came from (None: the ones saved in ``out``, if any).
     """
     out = Path(out)
     contents = ReportContents(out)
@@ -148,26 +134,20 @@ def read_contents(out: Path, gt: Optional[Path] = None) -> ReportContents:
         pass  # shown as missing
     except ValueError as exc:
         contents.problems.append(str(exc))
-    report_path = out / REPORT_NAME
-    if report_path.is_file():
-        try:
-            contents.run_report = json.loads(report_path.read_text())
-        except json.JSONDecodeError as exc:
-            contents.problems.append(f"{report_path}: not valid JSON: {exc}")
-    if run_config_path(out).is_file():
-        contents.config_text = run_config_path(out).read_text()
+    try:
+        contents.run_report = read_run_report(out)
+    except ValueError as exc:
+        contents.problems.append(str(exc))
+    contents.config_text = recorded_config_text(out)
     for sequence in sequences_of(out):
         _decisions(contents, sequence)
     contents.thumbnails = evenly_spaced(contents.previews)
-    if gt is not None:
-        result = evaluate_masks(out, Path(gt))
-        contents.evaluation = result.to_json()
-        saved = save_evaluation(out, contents.evaluation)
-        contents.evaluation_source = f"datagen evaluate against {gt} (saved as {saved.name})"
+    if evaluation is not None:
+        contents.evaluation, contents.evaluation_source = evaluation
     else:
         contents.evaluation, source = saved_evaluation(out)
         contents.evaluation_source = f"saved in {Path(source).name}" if source else ""
-    contents.cloud = read_record(out)
+    contents.cloud = read_cloud_record(out)
     if contents.cloud and contents.cloud.get("preview") and Path(contents.cloud["preview"]).is_file():
         contents.cloud_preview = Path(contents.cloud["preview"])
     return contents

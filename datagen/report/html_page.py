@@ -12,7 +12,8 @@ Sections (each a ``<section id=...>``, present even when its data is not):
 * ``pointcloud``: the preview of the last ``datagen pointcloud``, when there is one;
 * ``previews``: at most 60 evenly spaced preview thumbnails, each linking to its full preview (last: the longest).
 
-What is read from OUT is :mod:`datagen.report.contents`.
+It only renders: what is read from OUT is :mod:`datagen.report.contents`, and
+:mod:`datagen.report.writer` writes the page.
 """
 
 from __future__ import annotations
@@ -25,12 +26,9 @@ from typing import Iterable, Optional, Sequence
 
 from PIL import Image
 
-from base import write_text_atomic
-from datagen.config import PipelineConfig
-from datagen.masks.run_config import record_config
-from datagen.report.contents import DECISIONS, ReportContents, read_contents
+from datagen.out.names import AUX_DIR, RUN_CONFIG_NAME, RUN_REPORT_NAME, SEQUENCES_DIR, SUMMARY_NAME
+from datagen.report.contents import DECISIONS, ReportContents
 
-REPORT_HTML = "report.html"
 THUMB_WIDTH = 150  # pixels
 JPEG_QUALITY = 80
 CLOUD_WIDTH = 1280  # the point-cloud preview is shown at most this wide
@@ -96,7 +94,7 @@ def _section(name: str, title: str, body: str) -> str:
 def _run(c: ReportContents) -> str:
     r, s = c.run_report or {}, c.summary or {}
     if not r and not s:
-        return _missing("no run-report.json or summary.json: build-masks has not finished a run into this folder")
+        return _missing(f"no {RUN_REPORT_NAME} or {SUMMARY_NAME}: build-masks has not finished a run into this folder")
     status = r.get("status") or s.get("info", {}).get("status", "?")
     rows = [
         ("status", f'<span class="{esc(status)}">{esc(status)}</span>'),
@@ -120,35 +118,33 @@ def _config(c: ReportContents) -> str:
         )
     ]
     if c.config_text is None:
-        parts.append(_missing("no run-config.yaml in this folder (a run of an older version)"))
+        parts.append(_missing(f"no {RUN_CONFIG_NAME} in this folder (a run of an older version)"))
     else:
         parts.append(
-            f"<details><summary>the full config (run-config.yaml)</summary><pre>{esc(c.config_text)}</pre></details>"
+            f"<details><summary>the full config ({RUN_CONFIG_NAME})</summary><pre>{esc(c.config_text)}</pre></details>"
         )
     return "\n".join(parts)
 
 
 def _stages(c: ReportContents) -> str:
-    stages = (c.run_report or {}).get("stages", {})
-    if not stages:
-        return _missing("no run-report.json: no stage statistics")
-    per_frame = (c.summary or {}).get("stage_seconds_per_frame", {})
+    if not c.stages:
+        return _missing(f"no {RUN_REPORT_NAME}: no stage statistics")
     rows = [
         (
             name,
             *(s.get(k, 0) for k in STAGE_COLUMNS),
             _fmt(s.get("task_s"), 2),
             _fmt(s.get("wall_s"), 2),
-            _fmt(per_frame.get(name)),
+            _fmt(c.task_seconds_per_frame(name)),
         )
-        for name, s in stages.items()
+        for name, s in c.stages.items()
     ]
     return _table(("stage", *STAGE_COLUMNS, "task s", "wall s", "task s per frame"), rows)
 
 
 def _decisions(c: ReportContents) -> str:
     if not c.decisions:
-        return _missing("no aux records (sequences/<seq>/aux/*.json)")
+        return _missing(f"no aux records ({SEQUENCES_DIR}/<seq>/{AUX_DIR}/*.json)")
     rows = []
     for (seq, cls), counts in sorted(c.decisions.items()):
         rows.append((seq, cls, *(counts.get(d, 0) for d in DECISIONS), sum(counts.values())))
@@ -245,19 +241,3 @@ def render_page(c: ReportContents) -> str:
         f"<title>{esc(title)}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n"
         f"<h1>{esc(title)}</h1>\n" + "\n".join(sections) + "\n</body>\n</html>\n"
     )
-
-
-def report_path(out: Path) -> Path:
-    """``OUT/report.html``."""
-    return Path(out) / REPORT_HTML
-
-
-def write_report(out: Path, gt: Optional[Path] = None) -> Path:
-    """Write ``OUT/report.html`` (atomically) and return its path; with ``gt``, evaluate first (see read_contents)."""
-    return write_text_atomic(report_path(out), render_page(read_contents(out, gt)))
-
-
-def finish_run(out: Path, config: PipelineConfig) -> Path:
-    """What ``build-masks`` writes at the end of every run: ``OUT/run-config.yaml``, then ``OUT/report.html``."""
-    record_config(out, config)
-    return write_report(out)

@@ -24,7 +24,7 @@ from typing import Optional, Sequence, TextIO
 
 from base import remove_temp_files, to_plain
 from datagen.config import PipelineConfig
-from datagen.masks.outputs import index_mask_path
+from datagen.out.names import INDEX_MASK_FILE, index_mask_path
 from datagen.run_resources import run_context
 from datagen.shards.layout import ShardLayout
 from datagen.shards.manifest import SampleRecord, build_manifest, write_manifest
@@ -215,7 +215,7 @@ def _sequence_entries(plan: BuildPlan, records: Sequence[SampleRecord]) -> list[
         mine = [r for r in records if r.sequence == reader.name]
         flags = None
         if plan.masks is not None:
-            flags = "index_mask.json" if index_mask_path(plan.masks, reader.name).is_file() else "mask non-empty"
+            flags = INDEX_MASK_FILE if index_mask_path(plan.masks, reader.name).is_file() else "mask non-empty"
         entries.append(
             {
                 "name": reader.name,

@@ -5,7 +5,7 @@ MASKS/sequences/<seq>/mvobj_mask/<frame:06d>.npy   (H, W) bool or 0/1, target si
 MASKS/sequences/<seq>/index_mask.json             {"169": true, ...}: frame has a moving object
 MASKS/sequences/<seq>/mvobj_ignore/<frame:06d>.npy (H, W) bool, optional (export.ignore_mask): undecided pixels
 ```
-Paths and file parsing are :mod:`datagen.masks.outputs`'s (the writer of this
+Paths and file parsing are :mod:`datagen.out`'s (the writer of this
 layout); here its errors become :class:`~datagen.errors.DatasetError` naming
 the file, and masks are checked against the target size.
 """
@@ -18,7 +18,7 @@ from typing import Iterable, Optional
 import numpy as np
 
 from datagen.errors import DatasetError
-from datagen.masks import outputs
+from datagen.out import mask_files, names
 
 
 def check_masks_exist(root: Path, frames: Iterable[tuple[str, int]]) -> None:
@@ -27,7 +27,7 @@ def check_masks_exist(root: Path, frames: Iterable[tuple[str, int]]) -> None:
     if not root.is_dir():
         raise DatasetError("mask folder not found (run `datagen build-masks` first, or pass --no-masks)", root)
     for sequence, frame_id in frames:
-        path = outputs.mask_path(root, sequence, frame_id)
+        path = names.mask_path(root, sequence, frame_id)
         if not path.is_file():
             raise DatasetError(
                 f"no auxiliary mask for frame {frame_id} of sequence {sequence} "
@@ -38,11 +38,11 @@ def check_masks_exist(root: Path, frames: Iterable[tuple[str, int]]) -> None:
 
 def read_sample_mask(root: Path, sequence: str, frame_id: int, target_hw: tuple[int, int]) -> np.ndarray:
     """One mask as (H, W) uint8 0/1; a wrong shape or non-binary values name the file."""
-    path = outputs.mask_path(root, sequence, frame_id)
+    path = names.mask_path(root, sequence, frame_id)
     try:
-        mask = outputs.load_mask_file(path)
+        mask = mask_files.load_mask_file(path)
     except (OSError, ValueError) as exc:
-        raise DatasetError(str(exc)) from None  # outputs' message starts with the path
+        raise DatasetError(str(exc)) from None  # mask_files' message starts with the path
     if mask.shape != tuple(target_hw):
         raise DatasetError(f"mask has shape {mask.shape}, the target size is {tuple(target_hw)}", path)
     return mask.astype(np.uint8)
@@ -56,7 +56,7 @@ def has_ignore_masks(root: Path, frames: Iterable[tuple[str, int]]) -> bool:
             missing file): masks of one build come from one ``build-masks`` config.
     """
     frames = list(frames)
-    present = [outputs.ignore_path(root, s, f).is_file() for s, f in frames]
+    present = [names.ignore_path(root, s, f).is_file() for s, f in frames]
     if not any(present):
         return False
     if not all(present):
@@ -64,16 +64,16 @@ def has_ignore_masks(root: Path, frames: Iterable[tuple[str, int]]) -> bool:
         raise DatasetError(
             f"no ignore mask for frame {f} of sequence {s} while other frames have one "
             "(rebuild the masks of every sequence with the same export.ignore_mask)",
-            outputs.ignore_path(root, s, f),
+            names.ignore_path(root, s, f),
         )
     return True
 
 
 def read_sample_ignore(root: Path, sequence: str, frame_id: int, target_hw: tuple[int, int]) -> np.ndarray:
     """One ignore mask as (H, W) uint8 0/1; a wrong shape or non-binary values name the file."""
-    path = outputs.ignore_path(root, sequence, frame_id)
+    path = names.ignore_path(root, sequence, frame_id)
     try:
-        mask = outputs.load_mask_file(path)
+        mask = mask_files.load_mask_file(path)
     except (OSError, ValueError) as exc:
         raise DatasetError(str(exc)) from None
     if mask.shape != tuple(target_hw):
@@ -83,9 +83,9 @@ def read_sample_ignore(root: Path, sequence: str, frame_id: int, target_hw: tupl
 
 def read_index_mask_or_none(root: Path, sequence: str) -> Optional[dict[int, bool]]:
     """Frame id -> has-a-moving-object from ``index_mask.json``; None when the file is absent."""
-    if not outputs.index_mask_path(root, sequence).is_file():
+    if not names.index_mask_path(root, sequence).is_file():
         return None
     try:
-        return outputs.read_index_mask(root, sequence)
+        return mask_files.read_index_mask(root, sequence)
     except (OSError, ValueError) as exc:
         raise DatasetError(str(exc)) from None

@@ -23,7 +23,7 @@ from typing import Optional, Sequence
 from base import config_hash
 from datagen.config import DataConfig, PipelineConfig, ShardsConfig
 from datagen.errors import DatasetError
-from datagen.masks.outputs import ignore_path, index_mask_path, mask_path
+from datagen.out.names import ignore_path, index_mask_path, mask_path
 from datagen.readers import SequenceReader, open_sequences
 from datagen.readers.depth_targets import check_depth_png_header
 from datagen.shards.layout import ShardLayout

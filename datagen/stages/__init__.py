@@ -9,5 +9,5 @@
 | match | ``matching`` | instances and moving maps of t-1, t, t+1 | :class:`MatchResult` |
 
 Stages know nothing of files or dask: readers and writers live at the edges
-(``datagen.readers``, ``datagen.masks.outputs``), orchestration in ``workflows``.
+(``datagen.readers``, ``datagen.out``), orchestration in ``workflows``.
 """

@@ -58,10 +58,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Fuse the cloud; exit code 0 (bad input: CommandError, exit code 2)."""
     from base import Progress
-    from monorec.cloud_fusion import MaskRule, fuse_model
-    from monorec.cloud_preview import render_preview, write_preview
+    from monorec.cli.cloud_output import cloud_lines, write_cloud_preview
+    from monorec.cloud_fusion import fuse_cloud
     from monorec.data import ShardDataset
-    from monorec.ply import PlyWriter, read_ply
+    from monorec.model_frames import MaskRule, ModelFrames
 
     try:
         options = cloud_options_from_args(args, drop=args.drop, seed=args.seed)
@@ -73,11 +73,10 @@ def run(args: argparse.Namespace) -> int:
     model = load_model(args)
     dataset = ShardDataset(args.shards, return_stereo=False, return_mvobj_mask=False, target="gt")
     try:
-        with Progress("pointcloud", len(dataset)) as bar, PlyWriter(args.out, options.voxel) as writer:
-            result = fuse_model(
+        with Progress("pointcloud", len(dataset)) as bar:
+            source = ModelFrames(
                 model,
                 dataset,
-                writer,
                 options,
                 rule,
                 args.sequence,
@@ -86,21 +85,11 @@ def run(args: argparse.Namespace) -> int:
                 args.batch_size,
                 lambda done, total: bar.update(done, total),
             )
+            result = fuse_cloud(source, args.out, options)
     except ValueError as exc:
         raise CommandError(f"{args.checkpoint}: {exc}") from None
     if not result.frames:
         print(f"note: no keyframe had a full window of {rule.window} frames: the cloud is empty")
-    elif args.preview is not None:
-        write_preview(args.preview, render_preview(read_ply(args.out), result.poses))
-    voxel = f" (of {result.offered} kept, one per voxel)" if result.offered != result.points else ""
-    mask = "predicted masks removed" if result.masked else "nothing removed (keep-moving, or no mask module)"
-    print(f"cloud         {result.points} points{voxel} in {args.out}")
-    span = f" ({result.frames[0]}-{result.frames[-1]})" if result.frames else ""
-    print(
-        f"frames        {len(result.frames)} keyframes of sequence {result.sequence}{span}, "
-        f"{result.predicted} predicted; {mask}"
-    )
-    print(f"seconds       {result.seconds:.1f}")
-    if args.preview is not None and result.frames:
-        print(f"preview       {args.preview}")
+    write_cloud_preview(result, args.out, args.preview)
+    print("\n".join(cloud_lines(result, args.out, args.preview, source)))
     return 0

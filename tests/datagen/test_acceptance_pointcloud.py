@@ -19,7 +19,7 @@ from helpers.cloud_checks import gt_depth_of, gt_moving_of, read_points, reproje
 from helpers.mask_cli import build
 
 from datagen.cli import main
-from datagen.masks.run_config import recorded_config
+from datagen.out.run_config import recorded_config
 from datagen.readers import open_sequence
 from datagen.synth import synthesize
 

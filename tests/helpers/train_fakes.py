@@ -46,14 +46,14 @@ def synth(root: Path, frames: int = 8, seed: int = 0, size=SIZE) -> Path:
 
 def gt_masks(dataset: Path, out: Path, sequence: str = "00") -> Path:
     """The synthetic scene's ground-truth moving masks in the official auxiliary-mask layout."""
-    from datagen.masks import outputs
+    from datagen.out import mask_files
 
     flags = {}
     for path in sorted((dataset / "gt" / sequence / "moving").glob("*.npy")):
         mask = np.load(path)
-        outputs.write_mask(out, sequence, int(path.stem), mask)
+        mask_files.write_mask(out, sequence, int(path.stem), mask)
         flags[int(path.stem)] = bool(mask.any())
-    outputs.write_index_mask(out, sequence, flags)
+    mask_files.write_index_mask(out, sequence, flags)
     return out
 
 

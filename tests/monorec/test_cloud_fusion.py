@@ -1,4 +1,4 @@
-"""``monorec pointcloud`` (monorec/cloud_fusion.py, monorec/cli/pointcloud.py) on synthetic shards.
+"""``monorec pointcloud`` (monorec/model_frames.py, monorec/cloud_fusion.py, the CLI) on synthetic shards.
 
 The model is a full MonoRecModel (depth and mask modules) with seeded random
 weights: its depths and masks are meaningless, but the cloud must be exactly

@@ -18,7 +18,7 @@ from helpers.train_fakes import CONFIGS, SMOKE, stage_config
 
 from base.files import TEMP_FILE
 from datagen.config import load_pipeline_config
-from datagen.masks import outputs
+from datagen.out import mask_files, names
 from datagen.shards import build_shards
 from monorec import data as contract
 from monorec.cli import main
@@ -86,10 +86,10 @@ def ignore_shards(synth_dataset, tmp_path_factory) -> Path:
     """The synthetic masks plus an ignore mask (a block of undecided pixels) per frame, packed into shards."""
     root = tmp_path_factory.mktemp("ignore_shards")
     masks = train_fakes.gt_masks(synth_dataset, root / "masks")
-    for frame in outputs.list_masks(masks, "00"):
+    for frame in mask_files.list_masks(masks, "00"):
         ignore = np.zeros(train_fakes.SIZE, bool)
         ignore[8:24, 40 + 4 * frame : 72 + 4 * frame] = True
-        path = outputs.ignore_path(masks, "00", frame)
+        path = names.ignore_path(masks, "00", frame)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.save(path, ignore)
     return train_fakes.build_shards(synth_dataset, root / "shards", masks)

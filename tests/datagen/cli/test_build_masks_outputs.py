@@ -286,7 +286,7 @@ def test_every_file_gets_the_mode_of_the_umask(small_synth, tmp_path):
 
 
 def test_a_second_build_masks_on_the_same_out_with_another_work_dir_is_refused(small_synth, tmp_path, capsys):
-    from datagen.masks.out_lock import hold_out_lock
+    from datagen.out.lock import hold_out_lock
 
     out = tmp_path / "out"
     with hold_out_lock(out) as lock:  # another command is writing into OUT

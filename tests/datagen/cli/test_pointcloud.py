@@ -16,10 +16,11 @@ from helpers.mask_cli import CONFIG, SMALL
 
 from base.files import TEMP_FILE, sha256_file
 from datagen.cli import main
-from datagen.cloud.record import read_record
-from datagen.masks import outputs
-from datagen.masks.out_lock import hold_out_lock
-from datagen.masks.run_config import record_config, recorded_config, run_config_path
+from datagen.out.cloud_record import read_cloud_record
+from datagen.out.lock import hold_out_lock
+from datagen.out.mask_files import list_masks
+from datagen.out.names import run_config_path
+from datagen.out.run_config import record_config, recorded_config
 
 
 @pytest.fixture
@@ -42,10 +43,10 @@ def count(ply) -> int:
 def test_cloud_from_the_cached_static_depth(small_synth, out, tmp_path, capsys):
     assert pointcloud(small_synth, out, tmp_path / "c.ply", "--preview", tmp_path / "c.png") == 0
     printed = capsys.readouterr().out
-    frames = len(outputs.list_masks(out, "00"))
+    frames = len(list_masks(out, "00"))
     assert f"{frames} keyframes" in printed and f"D_t^S {frames} cached, 0 computed" in printed
     assert count(tmp_path / "c.ply") > 500 and (tmp_path / "c.png").is_file()
-    record = read_record(out)
+    record = read_cloud_record(out)
     assert record["points"] == count(tmp_path / "c.ply") and record["frame_count"] == frames
     assert record["preview"] == str((tmp_path / "c.png").resolve())
     assert not [p for p in tmp_path.iterdir() if TEMP_FILE.match(p.name)]
@@ -149,7 +150,7 @@ def test_static_depth_finds_the_files_the_engine_wrote(small_synth, small_masks)
 
     cfg = recorded_config(small_masks)
     reader = open_sequence(small_synth, "00", cfg.data)
-    frames = tuple(outputs.list_masks(small_masks, "00"))
+    frames = tuple(list_masks(small_masks, "00"))
     depth = StaticDepth(small_synth, reader, frames, cfg, small_masks, "cpu")
     manifest = json.loads((work_dir_of(cfg, small_masks) / "manifest.json").read_text())
     engine = {t["frame"]: t["path"] for t in manifest["tasks"] if t["stage"] == "depth"}

@@ -7,7 +7,7 @@ import shutil
 
 from base.files import sha256_file
 from datagen.cli import main
-from datagen.masks.out_lock import hold_out_lock
+from datagen.out.lock import hold_out_lock
 
 
 def test_build_masks_writes_the_report_and_its_config(small_masks):

@@ -7,8 +7,8 @@ import pytest
 import torch
 from PIL import Image
 
-from datagen.masks import outputs
 from datagen.masks.evaluation import Counts, GroundTruthError, evaluate_masks, format_table, frame_counts
+from datagen.out import mask_files
 from monorec.metrics import mask_metrics
 
 H, W = 8, 10
@@ -80,8 +80,8 @@ def test_evaluate_a_prediction_folder(tmp_path):
     write_gt(tmp_path / "gt", frames=(0, 1, 2))
     pred = tmp_path / "pred"
     lab = labels()
-    outputs.write_mask(pred, "00", 0, lab == MOVING)
-    outputs.write_mask(pred, "00", 1, np.zeros((H, W), bool))
+    mask_files.write_mask(pred, "00", 0, lab == MOVING)
+    mask_files.write_mask(pred, "00", 1, np.zeros((H, W), bool))
     result = evaluate_masks(pred, tmp_path / "gt")
     c = result.sequences["00"]
     assert c.frames == 2 and result.missing["00"] == [2]
@@ -96,7 +96,7 @@ def test_evaluate_a_prediction_folder(tmp_path):
 def test_gt_at_another_resolution_is_resized_like_the_readers(tmp_path):
     write_gt(tmp_path / "gt", scale=2)  # GT at 16 x 20, prediction at 8 x 10
     pred = tmp_path / "pred"
-    outputs.write_mask(pred, "00", 0, labels() == MOVING)
+    mask_files.write_mask(pred, "00", 0, labels() == MOVING)
     c = evaluate_masks(pred, tmp_path / "gt").sequences["00"]
     assert c.figures()["iou"] == 1.0 and (c.moving, c.moving_found, c.parked_rejected) == (1, 1, 1)
 
@@ -104,7 +104,7 @@ def test_gt_at_another_resolution_is_resized_like_the_readers(tmp_path):
 @pytest.mark.parametrize("fmt, version", [("other", 1), ("monorec-datagen-gt", 99)])
 def test_unknown_gt_format_is_refused(tmp_path, fmt, version):
     write_gt(tmp_path / "gt", fmt=fmt, version=version)
-    outputs.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
+    mask_files.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
     with pytest.raises(GroundTruthError, match="expected format"):
         evaluate_masks(tmp_path / "pred", tmp_path / "gt")
 

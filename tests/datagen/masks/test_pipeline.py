@@ -9,8 +9,8 @@ from helpers.mask_cli import FRAMES, SEED, build
 from helpers.mask_cli import SIZE as SMALL_SIZE
 
 from datagen.config import load_pipeline_config
-from datagen.masks import outputs
 from datagen.masks import pipeline as mp
+from datagen.out import mask_files, names
 from datagen.readers import open_sequence
 from datagen.readers.instances import read_instance_png
 from datagen.synth import synthesize
@@ -102,10 +102,10 @@ def test_ignore_mask_holds_the_undecided_instances(tmp_path):
     assert build(dataset, out, *[a for s in sets for a in ("--set", s)]) == 0
     undecided_frames = 0
     for frame in range(FRAMES):
-        ignore = np.load(outputs.ignore_path(out, "00", frame))
-        mask = outputs.read_mask(out, "00", frame)
+        ignore = np.load(names.ignore_path(out, "00", frame))
+        mask = mask_files.read_mask(out, "00", frame)
         assert ignore.dtype == bool and ignore.shape == SMALL_SIZE and not (ignore & mask).any()
-        doc = json.loads(outputs.aux_json_path(out, "00", frame).read_text())
+        doc = json.loads(names.aux_json_path(out, "00", frame).read_text())
         labels = read_instance_png(dataset / "sequences/00/instances" / f"{frame:06d}.png")
         undecided = [r["id"] for r in doc["instances"] if r["decision"] == "undecided"]
         assert np.array_equal(ignore, np.isin(labels, undecided) & ~mask)

@@ -1,4 +1,4 @@
-"""The run report page (datagen/report/html_page.py, contents.py), its structure checked with html.parser.
+"""The run report page (datagen/report/html_page.py, contents.py, writer.py), its structure checked with html.parser.
 
 The OUT folders are written here with the output layout's own writers:
 two sequences, 100 previews, a run report, a saved evaluation and a point-cloud record.
@@ -14,14 +14,16 @@ import numpy as np
 import pytest
 
 from base.config import config_hash
-from datagen.cloud.record import RECORD_SCHEMA_VERSION, record_path
 from datagen.config import load_pipeline_config
-from datagen.masks import outputs
 from datagen.masks.evaluation import GT_FORMAT
-from datagen.masks.run_config import record_config
-from datagen.masks.summary import RunSummary, write_summary
-from datagen.report.contents import MAX_THUMBNAILS, evenly_spaced, read_contents, saved_evaluation
-from datagen.report.html_page import finish_run, render_page, write_report
+from datagen.out import aux_files, names
+from datagen.out.cloud_record import RECORD_SCHEMA_VERSION
+from datagen.out.evaluation_file import saved_evaluation
+from datagen.out.run_config import record_config
+from datagen.out.summary import RunSummary, write_summary
+from datagen.report.contents import MAX_THUMBNAILS, evenly_spaced, read_contents
+from datagen.report.html_page import render_page
+from datagen.report.writer import finish_run, write_report
 from datagen.stages.types import InstanceRecord, MatchResult
 from monorec.cloud_preview import write_preview
 
@@ -65,9 +67,9 @@ def fake_run(out: Path, frames: int = 100) -> dict:
             recs = tuple(record(j, cls, choices[(f + j) % len(choices)]) for j in range(2))
             for r in recs:
                 decisions[(seq, cls)][r.decision] += 1
-            outputs.write_aux(out, seq, f, MatchResult(np.zeros((4, 8), bool), recs), None, None)
+            aux_files.write_aux(out, seq, f, MatchResult(np.zeros((4, 8), bool), recs), None, None)
             preview = np.full((12, 20, 3), f % 256, np.uint8)
-            outputs.write_preview(out, seq, f, preview)
+            aux_files.write_preview(out, seq, f, preview)
     summary = RunSummary(frames=frames + 3)
     summary.info.update(status="ok", config_hash="abc123", backends={"depth": "classical"}, device="cpu")
     summary.add_seconds("depth", 12.5)
@@ -114,7 +116,7 @@ def full_run(tmp_path_factory):
         "preview": str(preview),
         "options": {},
     }
-    record_path(out).write_text(json.dumps(cloud))
+    names.cloud_record_path(out).write_text(json.dumps(cloud))
     return out, decisions, cfg
 
 
@@ -157,7 +159,7 @@ def test_an_empty_folder_still_gets_every_section(tmp_path):
 
 def test_a_damaged_preview_is_listed_not_fatal(tmp_path):
     fake_run(tmp_path, frames=3)
-    outputs.preview_path(tmp_path, "00", 1).write_bytes(b"not a png")
+    names.preview_path(tmp_path, "00", 1).write_bytes(b"not a png")
     page = Page(write_report(tmp_path).read_text())
     assert page.sections == SECTIONS + ["problems"]
     assert len([1 for sec, _, _ in page.images if sec == "previews"]) == 5

@@ -9,7 +9,7 @@ import pytest
 from helpers.shard_fakes import write_masks
 
 from datagen.errors import DatasetError
-from datagen.masks.outputs import mask_path
+from datagen.out.names import mask_path
 from datagen.shards.masks import check_masks_exist, read_index_mask_or_none, read_sample_mask
 
 

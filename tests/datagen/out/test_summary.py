@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from datagen.masks import outputs
-from datagen.masks import summary as rs
+from datagen.out import names
+from datagen.out import summary as rs
 from datagen.stages.types import InstanceRecord, MatchResult
 
 
@@ -22,16 +22,16 @@ def test_summary(tmp_path):
     s.add_seconds("instances", 0.25)
     s.failures.append(rs.FrameProblem("07", 3, "depth", "boom"))
     s.skipped.append(rs.FrameProblem("07", 9, "neighbours", "no neighbour"))
-    assert rs.write_summary(tmp_path, s) == outputs.summary_path(tmp_path)
+    assert rs.write_summary(tmp_path, s) == names.summary_path(tmp_path)
     doc = rs.read_summary(tmp_path)
     assert (doc["frames"], doc["instances"], doc["accepted"], doc["static"], doc["undecided"]) == (2, 3, 1, 1, 1)
     assert doc["stage_seconds"] == {"instances": 0.75} and doc["stage_seconds_per_frame"] == {"instances": 0.375}
     assert doc["failures"] == [{"sequence": "07", "frame_id": 3, "stage": "depth", "error": "boom"}]
     assert doc["skipped"][0]["stage"] == "neighbours"
-    assert (doc["schema_version"], doc["layout_version"]) == (rs.SUMMARY_SCHEMA_VERSION, outputs.LAYOUT_VERSION)
+    assert (doc["schema_version"], doc["layout_version"]) == (rs.SUMMARY_SCHEMA_VERSION, names.LAYOUT_VERSION)
 
 
 def test_read_summary_refuses_another_schema(tmp_path):
-    outputs.summary_path(tmp_path).write_text('{"schema_version": 99}')
+    names.summary_path(tmp_path).write_text('{"schema_version": 99}')
     with pytest.raises(ValueError, match="schema version"):
         rs.read_summary(tmp_path)

@@ -1,8 +1,9 @@
-"""The config recorded in OUT (datagen/masks/run_config.py)."""
+"""The config recorded in OUT (datagen/out/run_config.py)."""
 
 from base.config import config_hash
 from datagen.config import load_pipeline_config
-from datagen.masks.run_config import record_config, recorded_config, run_config_path
+from datagen.out.names import run_config_path
+from datagen.out.run_config import record_config, recorded_config
 
 
 def test_recorded_config_loads_back_to_the_same_hash(tmp_path):

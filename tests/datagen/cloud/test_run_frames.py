@@ -1,4 +1,4 @@
-"""The static point cloud of a run (datagen/cloud/fusion.py): frame choice, one frame's points, KITTI 07 frame 169.
+"""The static point cloud of a run (datagen/cloud/run_frames.py): frame choice, one frame's points, KITTI 07 frame 169.
 
 The KITTI test (skipped without ../shared/data/kitti_example) runs build-masks
 with the classical backends on 07 168-170, with instance PNGs drawn here
@@ -17,10 +17,11 @@ from helpers.mask_cli import CONFIG
 from PIL import Image
 
 from datagen.cli import main
-from datagen.cloud.fusion import CloudError, cloud_frames, frame_cloud
-from datagen.masks import outputs
-from datagen.masks.run_config import recorded_config
+from datagen.cloud.run_frames import CloudError, cloud_frames, run_frame
+from datagen.out import aux_files, mask_files
+from datagen.out.run_config import recorded_config
 from datagen.readers import open_sequence
+from monorec.cloud_fusion import frame_points
 from monorec.pointcloud import CloudOptions
 
 # (class id, track id, x0, y0, x1, y1) at KITTI 07's 1226 x 370, the same boxes in 168-170.
@@ -30,7 +31,7 @@ MAX_LIDAR_ABS_REL = 0.06  # measured 0.020 (docs/pointcloud.md)
 
 def test_cloud_frames_range_and_every(tmp_path):
     for f in (3, 4, 5, 6, 9):
-        outputs.write_mask(tmp_path, "00", f, np.zeros((4, 8), bool))
+        mask_files.write_mask(tmp_path, "00", f, np.zeros((4, 8), bool))
     assert cloud_frames(tmp_path, "00") == (3, 4, 5, 6, 9)
     assert cloud_frames(tmp_path, "00", (4, 9), every=2) == (4, 6)
     with pytest.raises(CloudError, match="no keyframe"):
@@ -54,11 +55,13 @@ def test_frame_cloud_removes_the_mask_and_places_the_points():
     pose = np.eye(4, dtype=np.float32)
     pose[:3, 3] = (10.0, 0.0, -5.0)
     options = CloudOptions(roi=(0, h, 0, w))
-    points, colours = frame_cloud(static, valid, moving, image, k, pose, options)
+    points, colours = frame_points(run_frame(0, static, valid, moving, image, k, pose), options)
     assert len(points) == h * w - w - 8
     np.testing.assert_allclose(points[:, 2], 3.0)  # 8 m ahead of a camera at z = -5
     np.testing.assert_allclose(points[:, 0], 10.0 + (colours[:, 1] - w / 2) / 40.0 * 8, atol=1e-5)
-    dilated, _ = frame_cloud(static, valid, moving, image, k, pose, CloudOptions(roi=(0, h, 0, w), mask_dilate=1))
+    dilated, _ = frame_points(
+        run_frame(0, static, valid, moving, image, k, pose), CloudOptions(roi=(0, h, 0, w), mask_dilate=1)
+    )
     assert len(dilated) == h * w - w - 4 * 6
 
 
@@ -108,7 +111,7 @@ def test_kitti_frame_169_against_the_annotated_lidar(kitti_example, tmp_path, ca
     )
     assert r.visible == len(points) and covered.sum() > 1000
     assert np.median(abs_rel) <= MAX_LIDAR_ABS_REL
-    decisions = outputs.read_aux(out, "07", 169)["counts"]
+    decisions = aux_files.read_aux(out, "07", 169)["counts"]
     assert main(["pointcloud", *argv, "--masks", str(out), "--out", str(tmp_path / "all.ply")]) == 0
     fused = reproject(read_points(tmp_path / "all.ply")[0], reader.pose(169), reader.intrinsics, lidar)
     print(f"instances of 169: {decisions}; 168-170 fused into 169: {fused}")

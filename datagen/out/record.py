@@ -43,17 +43,12 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional
 
 from base import sha256_file, write_bytes_atomic
-from datagen.masks.outputs import LAYOUT_VERSION, PathLike, canonical_json, read_json
+from datagen.out.json_text import canonical_json, read_json
+from datagen.out.names import LAYOUT_VERSION, PathLike, record_path
 
-RECORD_NAME = "record.json"
 RECORD_SCHEMA_VERSION = 1
 WRITTEN, PARTIAL, REWRITING = "written", "partial", "rewriting"
 Owner = tuple[str, Optional[str], Optional[int]]  # (stage, sequence, frame)
-
-
-def record_path(out: PathLike) -> Path:
-    """``OUT/record.json``."""
-    return Path(out) / RECORD_NAME
 
 
 def relative_name(out: PathLike, path: PathLike) -> str:

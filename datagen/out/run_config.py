@@ -16,14 +16,9 @@ from typing import Optional
 
 from base import config_hash, dump_yaml, write_text_atomic
 from datagen.config import PipelineConfig, load_pipeline_config
+from datagen.out.names import run_config_path
 
-RUN_CONFIG_NAME = "run-config.yaml"
 HEADER = "# The resolved config of the last build-masks run into this folder (written by build-masks).\n"
-
-
-def run_config_path(out: Path) -> Path:
-    """``OUT/run-config.yaml``."""
-    return Path(out) / RUN_CONFIG_NAME
 
 
 def record_config(out: Path, config: PipelineConfig) -> Path:
@@ -40,3 +35,9 @@ def recorded_config(out: Path) -> Optional[PipelineConfig]:
     """
     path = run_config_path(out)
     return load_pipeline_config(path) if path.is_file() else None
+
+
+def recorded_config_text(out: Path) -> Optional[str]:
+    """The text of the config recorded in ``out`` (what the report shows), or None when there is none."""
+    path = run_config_path(out)
+    return path.read_text() if path.is_file() else None

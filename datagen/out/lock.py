@@ -13,20 +13,14 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
-from typing import Iterator, Union
+from typing import Iterator
 
+from datagen.out.names import lock_path
 from workflows import WorkDirBusy, exclusive_lock
-
-OUT_LOCK_NAME = ".lock"
 
 
 class OutputFolderBusy(WorkDirBusy):
     """Another command holds the output folder's lock (a ``WorkflowError``: exit code 2 in the CLI)."""
-
-
-def out_lock_path(out: Union[str, Path]) -> Path:
-    """``OUT/.lock``."""
-    return Path(out) / OUT_LOCK_NAME
 
 
 @contextlib.contextmanager
@@ -43,7 +37,7 @@ def hold_out_lock(out: Path) -> Iterator[Path]:
         OutputFolderBusy: another command holds it; the message names the
             lock file and the holder (pid, host, command line).
     """
-    path = out_lock_path(out)
+    path = lock_path(out)
 
     def busy(holder: str) -> OutputFolderBusy:
         return OutputFolderBusy(

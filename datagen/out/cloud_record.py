@@ -12,33 +12,37 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 from base import write_text_atomic
-from datagen.masks.outputs import canonical_json, read_json
+from datagen.out.json_text import canonical_json, read_json
+from datagen.out.names import cloud_record_path
 
 if TYPE_CHECKING:  # types only: the report reads this record and must not load torch for it
-    from datagen.cloud.fusion import CloudResult
-    from monorec import CloudOptions
+    from monorec import CloudOptions, CloudResult
 
-RECORD_NAME = "pointcloud.json"
 RECORD_SCHEMA_VERSION = 1
 
 
-def record_path(out: Path) -> Path:
-    """``OUT/pointcloud.json``."""
-    return Path(out) / RECORD_NAME
-
-
-def write_record(
+def write_cloud_record(
     out: Path,
     result: CloudResult,
+    depth: Any,
     options: CloudOptions,
     ply: Path,
     preview: Optional[Path],
     config_hash: str,
 ) -> Path:
-    """Record a fusion's outputs in ``out`` (atomically)."""
+    """Record a fusion's outputs in ``out`` (atomically).
+
+    Args:
+        out: the ``build-masks`` output folder.
+        result: what the fusion wrote.
+        depth: how the frames' D_t^S was found (a dataclass with ``cached`` and ``computed``).
+        options: which pixels became points.
+        ply, preview: the cloud and its picture (None: none).
+        config_hash: the run's config hash.
+    """
     doc = {
         "schema_version": RECORD_SCHEMA_VERSION,
         "sequence": result.sequence,
@@ -49,16 +53,16 @@ def write_record(
         "ply": str(Path(ply).resolve()),
         "preview": None if preview is None else str(Path(preview).resolve()),
         "options": dataclasses.asdict(options),
-        "depth": dataclasses.asdict(result.depth),
+        "depth": dataclasses.asdict(depth),
         "seconds": result.seconds,
         "config_hash": config_hash,
     }
-    return write_text_atomic(record_path(out), canonical_json(doc))
+    return write_text_atomic(cloud_record_path(out), canonical_json(doc))
 
 
-def read_record(out: Path) -> Optional[dict]:
+def read_cloud_record(out: Path) -> Optional[dict]:
     """The record in ``out``, or None when there is none or it is of another schema version."""
-    path = record_path(out)
+    path = cloud_record_path(out)
     if not path.is_file():
         return None
     doc = read_json(path, "point-cloud record")

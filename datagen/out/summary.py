@@ -1,9 +1,9 @@
 """The run summary of ``build-masks``: counters, failures and skips, written as ``OUT/summary.json``.
 
-Where the file lives is part of the output layout (:func:`datagen.masks.outputs.summary_path`);
-this module says what it holds (schema :data:`SUMMARY_SCHEMA_VERSION`) and
-writes it with the layout's atomic, byte-deterministic JSON
-(:func:`datagen.masks.outputs.canonical_json`, :func:`base.files.write_bytes_atomic`).
+Where the file lives is :func:`datagen.out.names.summary_path`; this module
+says what it holds (schema :data:`SUMMARY_SCHEMA_VERSION`) and writes it with
+OUT's atomic, byte-deterministic JSON (:func:`datagen.out.json_text.canonical_json`,
+:func:`base.files.write_bytes_atomic`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from base import write_bytes_atomic
-from datagen.masks.outputs import LAYOUT_VERSION, PathLike, canonical_json, read_json, summary_path
+from datagen.out.json_text import canonical_json, read_json
+from datagen.out.names import LAYOUT_VERSION, PathLike, summary_path
 from datagen.stages.types import MatchResult
 
 SUMMARY_SCHEMA_VERSION = 1

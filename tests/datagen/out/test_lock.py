@@ -6,14 +6,15 @@ import sys
 
 import pytest
 
-from datagen.masks.out_lock import OutputFolderBusy, hold_out_lock, out_lock_path
+from datagen.out.lock import OutputFolderBusy, hold_out_lock
+from datagen.out.names import lock_path
 from workflows.errors import WorkflowError
 
 
 def test_a_second_holder_is_refused_with_the_holder_named(tmp_path):
     out = tmp_path / "out"
     with hold_out_lock(out) as path:
-        assert path == out_lock_path(out) == out / ".lock"
+        assert path == lock_path(out) == out / ".lock"
         with pytest.raises(OutputFolderBusy) as err:
             with hold_out_lock(out):
                 pass
@@ -26,7 +27,7 @@ def test_a_second_holder_is_refused_with_the_holder_named(tmp_path):
 def test_another_process_holding_it_is_seen(tmp_path):
     out = tmp_path / "out"
     code = (
-        "import sys, time; from pathlib import Path; from datagen.masks.out_lock import hold_out_lock\n"
+        "import sys, time; from pathlib import Path; from datagen.out.lock import hold_out_lock\n"
         f"with hold_out_lock(Path({str(out)!r})):\n    print('held', flush=True); sys.stdin.read()\n"
     )
     proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)

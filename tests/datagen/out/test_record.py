@@ -5,13 +5,13 @@ from pathlib import Path
 
 import pytest
 
-from datagen.masks.record import (
+from datagen.out.names import record_path
+from datagen.out.record import (
     PARTIAL,
     REWRITING,
     OutputRecord,
     RecordCheck,
     file_entry,
-    record_path,
     write_files,
 )
 
