@@ -51,6 +51,8 @@ TEXT_COLOUR = (255, 255, 255)
 TEXT_MARGIN = 4
 GAP = 2  # pixels between panels
 
+Panel = tuple[str, np.ndarray]  # (label, (H, W, 3) uint8 RGB image)
+
 
 def preview_grid(
     keyframe: np.ndarray,
@@ -85,6 +87,18 @@ def preview_grid(
     Returns:
         (h, w, 3) uint8 RGB image.
     """
+    _check(keyframe, instances, columns)
+    hw = keyframe.shape[:2]
+    inst = instances if instances is not None else Instances.empty(*hw)
+    decisions = {r.id: r.decision for r in records}
+    panels = [_instance_panel(keyframe, inst, decisions)]
+    panels += _depth_panels(depth, hw, inv_depth_range)
+    panels += _evidence_panels(evidence, hw, stereo_threshold, temporal_threshold, ratio_threshold)
+    panels.append(_aux_mask_panel(keyframe, inst, decisions))
+    return _grid(panels, hw, columns, title)
+
+
+def _check(keyframe: np.ndarray, instances: Optional[Instances], columns: int) -> None:
     if keyframe.ndim != 3 or keyframe.shape[2] != 3 or keyframe.dtype != np.uint8:
         raise ValueError(f"keyframe must be (H, W, 3) uint8 RGB, got {keyframe.shape} {keyframe.dtype}")
     if columns < 1:
@@ -92,48 +106,59 @@ def preview_grid(
     hw = keyframe.shape[:2]
     if instances is not None and len(instances) and instances.masks.shape[1:] != hw:
         raise ValueError(f"instance masks are {instances.masks.shape[1:]}, the keyframe {hw}")
-    decisions = {r.id: r.decision for r in records}
-    inst = instances if instances is not None else Instances.empty(*hw)
+
+
+def _instance_panel(keyframe: np.ndarray, inst: Instances, decisions: dict[int, str]) -> Panel:
+    """The keyframe with every instance in its decision's colour (undecided without a record)."""
     colours = [
         DECISION_COLOURS.get(decisions.get(int(i), "undecided"), DECISION_COLOURS["undecided"]) for i in inst.ids
     ]
-    accepted = [decisions.get(int(i)) == "moving" for i in inst.ids]
+    return ("instances: moving green, static red, undecided orange", _overlay(keyframe, inst.masks, colours))
 
+
+def _depth_panels(depth: Optional[DepthMaps], hw, inv_depth_range: tuple[float, float]) -> list[Panel]:
+    """D_t and D_t^S as colour-mapped inverse depth (blank without depth)."""
+    if depth is None:
+        return [("D_t: n/a", _blank(hw)), ("D_t^S: n/a", _blank(hw))]
     near, far = max(inv_depth_range), min(inv_depth_range)
-    panels: list[tuple[str, np.ndarray]] = [
-        ("instances: moving green, static red, undecided orange", _overlay(keyframe, inst.masks, colours)),
+    return [
+        ("D_t (inverse depth)", _inverse_depth(depth.temporal, depth.temporal_valid, near, far)),
+        ("D_t^S (inverse depth)", _inverse_depth(depth.static, depth.static_valid, near, far)),
     ]
-    if depth is not None:
-        panels += [
-            ("D_t (inverse depth)", _inverse_depth(depth.temporal, depth.temporal_valid, near, far)),
-            ("D_t^S (inverse depth)", _inverse_depth(depth.static, depth.static_valid, near, far)),
-        ]
-    else:
-        panels += [("D_t: n/a", _blank(hw)), ("D_t^S: n/a", _blank(hw))]
-    if evidence is not None:
-        ratio_scale = None if ratio_threshold is None else ratio_threshold - 1.0
-        panels += [
-            (
-                _error_label("stereo error pe(D_t)", stereo_threshold),
-                _scalar(evidence.stereo_error, evidence.stereo_valid, stereo_threshold),
-            ),
-            (
-                _error_label("temporal error pe(D_t^S)", temporal_threshold),
-                _scalar(evidence.temporal_error, evidence.temporal_valid, temporal_threshold),
-            ),
-            (
-                _error_label("depth ratio - 1", ratio_scale),
-                _scalar(evidence.depth_ratio - 1.0, evidence.ratio_valid, ratio_scale),
-            ),
-            ("moving: white, static grey, no evidence black", _moving_map(evidence.moving, evidence.evidence)),
-        ]
-    else:
-        panels += [(name + ": n/a", _blank(hw)) for name in ("stereo error", "temporal error", "depth ratio", "moving")]
-    chosen = [m for m, a in zip(inst.masks, accepted) if a]
-    panels.append(
-        ("aux mask (accepted instances)", _overlay(keyframe, chosen, [DECISION_COLOURS["moving"]] * len(chosen)))
-    )
-    return _grid(panels, hw, columns, title)
+
+
+def _evidence_panels(
+    evidence: Optional[MovingEvidence],
+    hw,
+    stereo_threshold: Optional[float],
+    temporal_threshold: Optional[float],
+    ratio_threshold: Optional[float],
+) -> list[Panel]:
+    """The three criteria, each scaled by its threshold, and the moving-pixel map (blank without evidence)."""
+    if evidence is None:
+        return [(name + ": n/a", _blank(hw)) for name in ("stereo error", "temporal error", "depth ratio", "moving")]
+    ratio_scale = None if ratio_threshold is None else ratio_threshold - 1.0
+    return [
+        (
+            _error_label("stereo error pe(D_t)", stereo_threshold),
+            _scalar(evidence.stereo_error, evidence.stereo_valid, stereo_threshold),
+        ),
+        (
+            _error_label("temporal error pe(D_t^S)", temporal_threshold),
+            _scalar(evidence.temporal_error, evidence.temporal_valid, temporal_threshold),
+        ),
+        (
+            _error_label("depth ratio - 1", ratio_scale),
+            _scalar(evidence.depth_ratio - 1.0, evidence.ratio_valid, ratio_scale),
+        ),
+        ("moving: white, static grey, no evidence black", _moving_map(evidence.moving, evidence.evidence)),
+    ]
+
+
+def _aux_mask_panel(keyframe: np.ndarray, inst: Instances, decisions: dict[int, str]) -> Panel:
+    """The accepted (moving) instances over the keyframe: the aux mask."""
+    chosen = [m for m, i in zip(inst.masks, inst.ids) if decisions.get(int(i)) == "moving"]
+    return ("aux mask (accepted instances)", _overlay(keyframe, chosen, [DECISION_COLOURS["moving"]] * len(chosen)))
 
 
 def _error_label(name: str, threshold: Optional[float]) -> str:
@@ -199,7 +224,7 @@ def _label(panel: np.ndarray, text: str) -> np.ndarray:
     return np.concatenate([strip, panel], axis=0)
 
 
-def _grid(panels: list[tuple[str, np.ndarray]], hw, columns: int, title: Optional[str]) -> np.ndarray:
+def _grid(panels: list[Panel], hw, columns: int, title: Optional[str]) -> np.ndarray:
     cells = [_label(p, text) for text, p in panels]
     ch, cw = cells[0].shape[:2]
     rows = -(-len(cells) // columns)

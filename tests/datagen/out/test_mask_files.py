@@ -1,6 +1,7 @@
 """OUT's mask files (datagen/out/mask_files.py): official-loader conventions, atomic writes, determinism, readers."""
 
 import json
+import os
 
 import numpy as np
 import pytest
