@@ -20,7 +20,7 @@ from monorec.cli.common import bad_input_errors
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``monorec`` argument parser with every subcommand registered."""
-    # Imported here: ``datagen`` imports monorec.cli.cloud_options, and must not load torch with it.
+    # Imported here: ``datagen`` imports monorec.cli.cloud_options and cloud_output, not the commands.
     from monorec.cli import evaluate, pointcloud, predict, train
 
     parser = argparse.ArgumentParser(prog="monorec", description="Train, run and evaluate MonoRec on HDF5 shards.")

@@ -1,10 +1,4 @@
-"""``monorec pointcloud`` (monorec/model_frames.py, monorec/cloud_fusion.py, the CLI) on synthetic shards.
-
-The model is a full MonoRecModel (depth and mask modules) with seeded random
-weights: its depths and masks are meaningless, but the cloud must be exactly
-its depths back-projected, and the flags must select the pixels they say.
-The training recipe test runs the command on a trained checkpoint.
-"""
+"""The one point-cloud fusion (monorec/cloud_fusion.py) on a hand-made frame source."""
 
 from __future__ import annotations
 
@@ -13,122 +7,81 @@ import pytest
 import torch
 from helpers.cloud_checks import read_points
 
-from monorec.checkpoints import save_checkpoint
-from monorec.cli import main
-from monorec.data import ShardDataset
-from monorec.evaluation import predict
-from monorec.model import MonoRecModel
-from monorec.pointcloud import roi_mask
+from monorec.cloud_fusion import CloudFrame, every_nth, frame_points, fuse_cloud
+from monorec.pointcloud import CloudOptions
 
-pytestmark = pytest.mark.usefixtures("one_thread")
-H, W = 64, 128
-ALL_DEPTHS = ["--min-depth", "0", "--max-depth", "1000"]
+H, W = 4, 6
+ALL = CloudOptions(min_depth=0.0, max_depth=100.0, roi=(0, H, 0, W))
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    torch.manual_seed(0)
-    model = MonoRecModel(pretrain_mode=0)
-    config = {"arch": {"type": "MonoRecModel", "args": {"pretrain_mode": 0}}}
-    return save_checkpoint(tmp_path_factory.mktemp("random_full") / "full.pth", model, config=config)
+def frame(frame_id: int, depth: float, x: float = 0.0, moving=None, valid=None) -> CloudFrame:
+    k = torch.eye(4)[None]
+    k[0, 0, 0] = k[0, 1, 1] = 2.0
+    k[0, 0, 2], k[0, 1, 2] = W / 2, H / 2
+    pose = torch.eye(4)[None]
+    pose[0, 0, 3] = x
+    image = torch.full((1, 3, H, W), frame_id, dtype=torch.uint8)
+    return CloudFrame(frame_id, torch.full((1, 1, H, W), depth), image, k, pose, valid, moving)
 
 
-@pytest.fixture(scope="module")
-def predicted(checkpoint, mask_shards):
-    """Frame id -> (depth, mask) as ``monorec predict`` computes them."""
-    from monorec.model import model_from_checkpoint
+class Frames:
+    """A frame source: the given frames of sequence "07"."""
 
-    model = model_from_checkpoint(checkpoint).eval()
-    dataset = ShardDataset(mask_shards, return_stereo=False, return_mvobj_mask=False, target="gt")
-    return {p.frame_id: (p.depth, p.mask) for p in predict(model, dataset)}
+    sequence = "07"
 
+    def __init__(self, *frames: CloudFrame):
+        self.frames = frames
 
-def cloud(checkpoint, shards, out, *extra) -> int:
-    return main(
-        ["pointcloud", "--checkpoint", str(checkpoint), "--shards", str(shards), "--out", str(out), "--device", "cpu"]
-        + [str(e) for e in extra]
-    )
+    def __iter__(self):
+        return iter(self.frames)
+
+    def describe(self) -> str:
+        return ""
 
 
-def test_one_keyframe_is_its_depth_back_projected(checkpoint, mask_shards, predicted, tmp_path, capsys):
-    frame = sorted(predicted)[3]
-    assert (
-        cloud(
-            checkpoint,
-            mask_shards,
-            tmp_path / "k.ply",
-            "--frames",
-            f"{frame}:{frame}",
-            "--keep-moving",
-            "--roi",
-            0,
-            H,
-            0,
-            W,
-            *ALL_DEPTHS,
-        )
-        == 0
-    )
-    points, colours = read_points(tmp_path / "k.ply")
-    assert len(points) == H * W
-    dataset = ShardDataset(mask_shards, return_stereo=False, return_mvobj_mask=False, target="gt")
-    index = next(i for i, s in enumerate(dataset.samples) if int(s["frame_id"]) == frame)
-    sample, _ = dataset[index]
-    pose, k = sample["keyframe_pose"].double().numpy(), sample["keyframe_intrinsics"].double().numpy()
-    cam = (points - pose[:3, 3]) @ pose[:3, :3]
-    u = k[0, 0] * cam[:, 0] / cam[:, 2] + k[0, 2]
-    v = k[1, 1] * cam[:, 1] / cam[:, 2] + k[1, 2]
-    ys, xs = np.mgrid[0:H, 0:W]
-    np.testing.assert_allclose(u, xs.ravel(), atol=2e-3)
-    np.testing.assert_allclose(v, ys.ravel(), atol=2e-3)
-    np.testing.assert_allclose(cam[:, 2], predicted[frame][0].ravel(), rtol=1e-5)
-    rgb = np.round((sample["keyframe"].numpy() + 0.5) * 255).astype(np.uint8).reshape(3, -1).T
-    np.testing.assert_array_equal(colours, rgb)
+def test_every_nth():
+    assert every_nth([3, 4, 5, 6, 9], 2) == (3, 5, 9) and every_nth([3], 1) == (3,)
+    with pytest.raises(ValueError, match="--every"):
+        every_nth([3], 0)
 
 
-def test_official_mask_rule_flags(checkpoint, mask_shards, predicted, tmp_path, capsys):
-    frames = len(predicted)
-    roi = int(roi_mask((H, W), None).sum())  # the official ROI scaled to 64 x 128
-    # Nothing moving: every keyframe with a full 5-frame window gives its whole ROI.
-    assert cloud(checkpoint, mask_shards, tmp_path / "a.ply", "--mask-threshold", 1.5, *ALL_DEPTHS) == 0
-    assert len(read_points(tmp_path / "a.ply")[0]) == (frames - 4) * roi
-    assert f"{frames - 4} keyframes" in capsys.readouterr().out
-    # Everything moving: nothing is left.
-    assert cloud(checkpoint, mask_shards, tmp_path / "b.ply", "--mask-threshold", 0, *ALL_DEPTHS) == 0
-    assert len(read_points(tmp_path / "b.ply")[0]) == 0
-    # The default rule on this model's masks: the pixels static in all 5 frames after the 33 x 33 box.
-    probability = np.stack([predicted[f][1] for f in sorted(predicted)])
-    moving = (
-        torch.nn.functional.max_pool2d(torch.from_numpy(probability >= 0.1).float()[:, None], 33, stride=1, padding=16)[
-            :, 0
-        ].numpy()
-        > 0
-    )
-    expected = sum(
-        int((~moving[i - 2 : i + 3].any(0) & roi_mask((H, W), None)[0, 0].numpy()).sum()) for i in range(2, frames - 2)
-    )
-    assert cloud(checkpoint, mask_shards, tmp_path / "c.ply", *ALL_DEPTHS) == 0
-    assert len(read_points(tmp_path / "c.ply")[0]) == expected
+def test_frame_points_keep_valid_static_pixels_in_the_world():
+    moving = torch.zeros(1, 1, H, W, dtype=torch.bool)
+    moving[..., 0, :] = True
+    valid = torch.ones(1, 1, H, W, dtype=torch.bool)
+    valid[..., :, 0] = False
+    points, colours = frame_points(frame(5, 2.0, x=10.0, moving=moving, valid=valid), ALL)
+    assert len(points) == (H - 1) * (W - 1) and (colours == 5).all()
+    np.testing.assert_allclose(points[:, 2], 2.0)
+    assert points[:, 0].min() > 10.0 - 2.0 * W / 2 / 2 and points.dtype == np.float32
+    # The default depth range (3-20 m); keep_moving keeps the moving pixels.
+    assert len(frame_points(frame(5, 2.0, moving=moving), CloudOptions(roi=ALL.roi, keep_moving=True))[0]) == 0
+    assert len(frame_points(frame(5, 10.0, moving=moving), CloudOptions(roi=ALL.roi, keep_moving=True))[0]) == H * W
 
 
-def test_drop_voxel_every_and_preview(checkpoint, mask_shards, predicted, tmp_path, capsys):
-    frame = sorted(predicted)[2]
-    one = ["--keep-moving", "--roi", 0, H, 0, W, *ALL_DEPTHS, "--frames", f"{frame}:{frame}"]
-    assert (
-        cloud(checkpoint, mask_shards, tmp_path / "d.ply", *one, "--drop", 0.75, "--preview", tmp_path / "d.png") == 0
-    )
-    assert abs(len(read_points(tmp_path / "d.ply")[0]) / (H * W) - 0.25) < 0.03 and (tmp_path / "d.png").is_file()
-    assert cloud(checkpoint, mask_shards, tmp_path / "v.ply", *one, "--voxel", 20.0) == 0
-    points = read_points(tmp_path / "v.ply")[0]
-    assert 0 < len(points) < H * W and len(np.unique(np.floor(points / 20.0), axis=0)) == len(points)
-    assert cloud(checkpoint, mask_shards, tmp_path / "e.ply", "--keep-moving", *ALL_DEPTHS, "--every", 2) == 0
-    roi = int(roi_mask((H, W), None).sum())
-    assert len(read_points(tmp_path / "e.ply")[0]) == roi * ((len(predicted) + 1) // 2)
+def test_fuse_cloud_writes_every_frame_in_order(tmp_path):
+    done = []
+    result = fuse_cloud(Frames(frame(1, 2.0), frame(2, 3.0, x=1.0)), tmp_path / "c.ply", ALL, done.append)
+    points, colours = read_points(tmp_path / "c.ply")
+    assert (result.sequence, result.frames, result.points, result.offered) == ("07", [1, 2], 2 * H * W, 2 * H * W)
+    assert done == [1, 2] and [p[0, 3] for p in result.poses] == [0.0, 1.0]
+    assert list(colours[:, 0]) == [1] * (H * W) + [2] * (H * W)
+    np.testing.assert_allclose(points[:, 2], [2.0] * (H * W) + [3.0] * (H * W))
 
 
-@pytest.mark.parametrize(
-    "extra", [["--mask-box", "32"], ["--mask-window", "4"], ["--min-depth", "30"], ["--sequence", "99"]]
-)
-def test_bad_options_exit_2(checkpoint, mask_shards, tmp_path, capsys, extra):
-    assert cloud(checkpoint, mask_shards, tmp_path / "x.ply", *extra) == 2
-    assert "error:" in capsys.readouterr().err and not (tmp_path / "x.ply").exists()
+def test_fuse_cloud_drop_is_seeded_and_a_failing_source_leaves_no_file(tmp_path):
+    many = [frame(f, 2.0) for f in range(20)]
+    options = CloudOptions(min_depth=0.0, max_depth=100.0, roi=ALL.roi, drop=0.5, seed=3)
+    a = fuse_cloud(Frames(*many), tmp_path / "a.ply", options)
+    b = fuse_cloud(Frames(*many), tmp_path / "b.ply", options)
+    assert 0 < a.points == b.points < 20 * H * W
+    assert (tmp_path / "a.ply").read_bytes() == (tmp_path / "b.ply").read_bytes()
+
+    class Broken(Frames):
+        def __iter__(self):
+            yield frame(0, 2.0)
+            raise ValueError("no depth")
+
+    with pytest.raises(ValueError, match="no depth"):
+        fuse_cloud(Broken(), tmp_path / "x.ply", ALL)
+    assert not (tmp_path / "x.ply").exists()
