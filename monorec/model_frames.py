@@ -145,6 +145,7 @@ class ModelFrames:
         """Predict the samples in order; yield each chosen keyframe once its window is complete."""
         chosen = set(self.keyframes)
         window = StaticWindow(self.window)
+        self.predicted = 0
         device = next(self.model.parameters()).device
         loader = DataLoader(Subset(self.dataset, self.indices), batch_size=self.batch_size, shuffle=False)
         for sample, _ in loader:
