@@ -10,6 +10,7 @@ from __future__ import annotations
 from base import lazy_exports
 
 _EXPORTS = {
+    "mask_figures": "monorec.mask_counts",
     "OFFICIAL_CONFIG_GLOBALS": "monorec.checkpoints",
     "cloud_lines": "monorec.cli.cloud_output",
     "write_cloud_preview": "monorec.cli.cloud_output",
