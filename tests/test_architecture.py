@@ -7,7 +7,7 @@
 * No module of the packages over 450 lines; ``os.replace`` in one module only.
 * Another package is imported only through its top level, by the names its ``__all__``
   lists; each top-level ``__all__`` is exactly what code outside the package imports from it.
-* No public class name defined in two modules.
+* No public class name defined in two modules, and no module-level alias named like a class.
 * Every file name under OUT (the ``build-masks`` output folder) is spelled in one module, ``datagen.out.names``.
 * Files cited in code and docs exist in the repository.
 """
@@ -201,6 +201,19 @@ def test_no_public_class_defined_twice():
             if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
                 where[node.name].append(name)
     assert not {cls: mods for cls, mods in where.items() if len(mods) > 1}
+
+
+def test_no_alias_shares_a_class_name():
+    classes = {node.name for tree in TREES.values() for node in tree.body if isinstance(node, ast.ClassDef)}
+    bad = sorted(
+        (name, target.id)
+        for name, tree in TREES.items()
+        for node in tree.body
+        if isinstance(node, (ast.Assign, ast.AnnAssign))
+        for target in (node.targets if isinstance(node, ast.Assign) else [node.target])
+        if isinstance(target, ast.Name) and target.id in classes
+    )
+    assert not bad
 
 
 OUT_NAMES_MODULE = "datagen.out.names"
