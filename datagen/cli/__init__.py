@@ -19,6 +19,7 @@ from datagen.cli.common import BAD_INPUT
 # what that command needs, not torch for all of them.
 COMMANDS = {
     "check": "check",
+    "import-kitti-depth": "import_kitti_depth",
     "synth": "synth",
     "build-masks": "build_masks",
     "evaluate": "evaluate",

@@ -8,6 +8,7 @@ from typing import Optional
 
 from datagen.config import PipelineConfig, load_pipeline_config
 from datagen.errors import DatasetError
+from datagen.readers.sequence_sets import describe_sequence_sets, expand_sequence_sets
 from workflows import WorkflowError
 
 
@@ -27,7 +28,25 @@ def add_config_options(parser: argparse.ArgumentParser, default: Optional[str] =
 def add_dataset_options(parser: argparse.ArgumentParser, required: bool = True) -> None:
     """Add ``--dataset`` (root folder) and ``--sequences`` (names), required unless ``required`` is False."""
     parser.add_argument("--dataset", type=Path, required=required, help="dataset root folder")
-    parser.add_argument("--sequences", nargs="+", required=required, metavar="SEQ", help="sequence names, e.g. 00 07")
+    parser.add_argument(
+        "--sequences",
+        nargs="+",
+        required=required,
+        action=SequenceNames,
+        metavar="SEQ",
+        help=f"sequence names, e.g. 00 07, or sets: {describe_sequence_sets()}",
+    )
+
+
+class SequenceNames(argparse.Action):
+    """``--sequences``: the names given, each set name (``official-train``) replaced by its sequences."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        """Store the expanded names; a sequence named twice is a usage error (exit 2)."""
+        try:
+            setattr(namespace, self.dest, expand_sequence_sets(values))
+        except ValueError as exc:
+            parser.error(f"{option_string}: {exc}")
 
 
 def config_from_args(args: argparse.Namespace) -> PipelineConfig:

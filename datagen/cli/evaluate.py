@@ -6,8 +6,10 @@ import argparse
 from pathlib import Path
 
 from base import CommandError, write_bytes_atomic
+from datagen.cli.common import SequenceNames
 from datagen.masks.evaluation import GroundTruthError, evaluate_masks, format_table
 from datagen.masks.outputs import canonical_json
+from datagen.readers.sequence_sets import describe_sequence_sets
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +25,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--gt", type=Path, required=True, help="ground-truth root (gt/<seq>/..., sequences/<seq>/instances/)"
     )
-    p.add_argument("--sequences", nargs="+", default=None, metavar="SEQ", help="sequences (default: all predicted)")
+    p.add_argument(
+        "--sequences",
+        nargs="+",
+        default=None,
+        action=SequenceNames,
+        metavar="SEQ",
+        help=f"sequences or sets: {describe_sequence_sets()} (default: all predicted)",
+    )
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the figures as JSON")
     p.add_argument(
         "--min-pixels",
