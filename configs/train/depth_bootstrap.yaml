@@ -1,6 +1,11 @@
 # Stage 1 of 4: bootstrap the DepthModule on the unmasked cost volume C
 # (paper section 3.4, eq. 5; official configs/train/monorec/monorec_depth.json).
 # Shards without masks are enough: `datagen build-shards --no-masks`.
+# KITTI shards by the official split (docs/kitti.md; the validation target
+# is the annotated depth of `datagen import-kitti-depth`):
+#   datagen build-shards --config configs/paper.yaml --dataset KITTI --sequences official-train --no-masks --out shards/train
+#   datagen build-shards --config configs/paper.yaml --dataset KITTI --sequences official-val --no-masks --out shards/val
+#   monorec train --config configs/train/depth_bootstrap.yaml --shards shards/train --val-shards shards/val --out runs/depth_bootstrap
 stage: depth_bootstrap
 init_from: null                  # fresh DepthModule (ResNet-18: model.pretrained_resnet)
 model:

@@ -2,6 +2,13 @@
 # bootstrapped DepthModule (`datagen build-masks --set depth.backend=monorec
 # --set depth.monorec.checkpoint=<depth_bootstrap>/model_best.pth`, then
 # `datagen build-shards --masks`). Official: configs/train/monorec/monorec_mask.json.
+# KITTI shards by the official split (docs/kitti.md; the validation target
+# is the annotated depth of `datagen import-kitti-depth`):
+#   datagen build-masks --config configs/paper.yaml --set depth.monorec.checkpoint=runs/depth_bootstrap/model_best.pth
+#       --dataset KITTI --sequences official-train official-val --out masks
+#   datagen build-shards --config configs/paper.yaml --dataset KITTI --sequences official-train --masks masks --out mask_shards/train
+#   datagen build-shards --config configs/paper.yaml --dataset KITTI --sequences official-val --masks masks --out mask_shards/val
+#   monorec train --config configs/train/mask_bootstrap.yaml --shards mask_shards/train --val-shards mask_shards/val --out runs/mask_bootstrap
 stage: mask_bootstrap
 init_from: runs/depth_bootstrap/model_best.pth   # its DepthModule rides along, frozen
 model:

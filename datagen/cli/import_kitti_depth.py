@@ -24,6 +24,7 @@ from datagen.kitti_import.copy_depth import (
     summarize,
     target_folder,
 )
+from datagen.kitti_import.drives import DRIVES_BY_NAME
 from datagen.kitti_import.members import ImportPlan, plan_import
 from datagen.readers.names import check_sequence_name
 
@@ -76,7 +77,9 @@ def format_summary(
     archive: Path, summaries: list[SequenceSummary], plan: ImportPlan, dataset: Path, folder: str
 ) -> str:
     """The command's report: a block per sequence, what was skipped, and the total."""
-    lines = [f"archive {archive}"]
+    lines = [
+        f"archive {archive}: {plan.members} depth PNGs, {len(plan.copies)} of them left-camera frames of a sequence"
+    ]
     for s in summaries:
         lines += format_sequence(s, dataset, folder)
     lines += format_skipped(plan)
@@ -95,11 +98,13 @@ def format_summary(
 def format_sequence(s: SequenceSummary, dataset: Path, folder: str) -> list[str]:
     """The lines of one sequence: where its files came from, how many, which frames, images without depth."""
     c = s.counts
+    first, last = s.frames[0], s.frames[-1]
+    raw = DRIVES_BY_NAME[s.drive].first_raw
     replaced = f", {c.replaced} of them replacing a file with other bytes" if c.replaced else ""
     lines = [
         f"sequence {s.sequence} ({'/'.join(s.parts)}/{s.drive}_sync -> {target_folder(dataset, s.sequence, folder)})",
         f"  files         {len(s.frames)} ({c.written} written{replaced}, {c.unchanged} already there)",
-        f"  frames        {s.frames[0]} .. {s.frames[-1]}",
+        f"  frames        {first} .. {last} (raw {first + raw} .. {last + raw})",
     ]
     if s.images is None:
         lines.append(f"  without GT    no images in {DEFAULTS.left_dir}/ to compare with")

@@ -59,12 +59,14 @@ class ImportPlan:
     """What an import copies and what it skips, from the member names alone.
 
     Attributes:
+        members: the archive's depth PNGs (file members, both cameras).
         copies: the left-camera members of known drives inside their sequence's raw frames, in archive order.
         other_camera: members of ``image_03`` (skipped: the odometry layout's GT is the left camera's).
         outside_range: sequence -> raw frames of its drive outside the sequence, skipped.
         unknown_drives: drive -> members of drives not in the odometry table, skipped.
     """
 
+    members: int = 0
     copies: list[DepthCopy] = field(default_factory=list)
     other_camera: int = 0
     outside_range: dict[str, list[int]] = field(default_factory=dict)
@@ -131,7 +133,9 @@ def plan_import(names: Iterable[str], archive: Union[str, Path]) -> ImportPlan:
     """
     plan = ImportPlan()
     targets: dict[tuple[str, int], str] = {}
-    for member in check_member_names(list(names), archive):
+    members = check_member_names(list(names), archive)
+    plan.members = len(members)
+    for member in members:
         drive = DRIVES_BY_NAME.get(member.drive)
         if drive is None:
             plan.unknown_drives[member.drive] = plan.unknown_drives.get(member.drive, 0) + 1

@@ -41,6 +41,7 @@ def expand_sequence_sets(names: Iterable[str]) -> list[str]:
             origin[sequence] = name
     return list(origin)
 
+
 def describe_sequence_sets() -> str:
     """``official-train (01 02 06 08 09 10), official-val (00 04 05 07)``: the sets for help texts."""
     return ", ".join(f"{name} ({' '.join(seqs)})" for name, seqs in SEQUENCE_SETS.items())

@@ -1,6 +1,8 @@
 # The paper's schedule (section 4) for stage 1 of 4, beside the official one
 # (../depth_bootstrap.yaml, the same here): 70 epochs, lr 1e-4, 1e-5 after
 # epoch 65; an epoch is one pass over the training samples.
+# Shards as for ../depth_bootstrap.yaml (its comments), by the official split:
+# --sequences official-train for --shards, --sequences official-val for --val-shards.
 extends: ../depth_bootstrap.yaml
 optimizer:
   lr: 1.0e-4

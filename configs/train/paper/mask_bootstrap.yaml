@@ -2,6 +2,8 @@
 # epochs of one pass over the training samples each (the official config:
 # 15 epochs of 9600 steps, ../mask_bootstrap.yaml). The paper gives no
 # learning-rate step for this stage: 1e-4 throughout (the official rate).
+# Shards as for ../mask_bootstrap.yaml (its comments), by the official split:
+# --sequences official-train for --shards, --sequences official-val for --val-shards.
 extends: ../mask_bootstrap.yaml
 init_from: runs/paper/depth_bootstrap/model_best.pth
 optimizer:

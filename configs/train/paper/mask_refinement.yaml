@@ -1,6 +1,8 @@
 # The paper's schedule for stage 3 of 4: the mask refinement for 32 epochs of
 # one pass over the training samples each (the official config: one epoch of
 # 9600 steps, ../mask_refinement.yaml); lr 1e-4 throughout (the official rate).
+# Shards as for ../mask_refinement.yaml (its comments), by the official split:
+# --sequences official-train for --shards, --sequences official-val for --val-shards.
 extends: ../mask_refinement.yaml
 init_from: runs/paper/mask_bootstrap/model_best.pth
 optimizer:
