@@ -28,7 +28,7 @@ from datagen.cli import main
 REPO = Path(__file__).resolve().parents[3]
 FOLDER = "image_depth_annotated"
 MANY = 40  # members of the archive the SIGKILL test interrupts
-FSYNC_DELAY_S = 0.05  # per fsync (two per file): the copy of MANY files takes about 4 s
+FSYNC_DELAY_S = 0.1  # per file written: the copy of MANY files takes about 4 s
 KILL_AFTER_FILES = 5
 
 
@@ -159,11 +159,13 @@ def test_a_missing_dataset_exits_2_and_creates_nothing(tmp_path, capsys):
     assert not (tmp_path / "missing").exists()
 
 
+# Slows the fsync of each file written (not of its folder): the temporary file stands most of the time.
 INJECT_SLOW_FSYNC = """
-import os, sys, time
+import os, stat, sys, time
 real = os.fsync
 def fsync(fd):
-    time.sleep(float(os.environ["FSYNC_DELAY_S"]))
+    if stat.S_ISREG(os.fstat(fd).st_mode):
+        time.sleep(float(os.environ["FSYNC_DELAY_S"]))
     return real(fd)
 os.fsync = fsync
 from datagen.cli import main
@@ -189,7 +191,8 @@ def test_killed_mid_import_a_rerun_completes_with_the_archives_bytes(tmp_path, c
     target = dataset / "sequences" / "07" / FOLDER
     deadline = time.monotonic() + 120
     try:
-        while len(list(target.glob("0*.png"))) < KILL_AFTER_FILES:
+        # killed while a file is half-way: some files done, one temporary file standing
+        while len(list(target.glob("0*.png"))) < KILL_AFTER_FILES or not list(target.glob(".*.tmp.png")):
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "the import did not start writing"
             time.sleep(0.01)
@@ -200,6 +203,7 @@ def test_killed_mid_import_a_rerun_completes_with_the_archives_bytes(tmp_path, c
     assert proc.returncode == -signal.SIGKILL
     done = sorted(p.name for p in target.glob("0*.png"))
     assert KILL_AFTER_FILES <= len(done) < MANY
+    assert list(target.glob(".*.tmp.png")), "the kill left no temporary file to clean up"
     for name in done:  # whatever is under a final name is complete
         raw = int(name[:-4])
         assert (target / name).read_bytes() == members[member_name("val", DRIVE_07, raw)]
