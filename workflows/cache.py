@@ -39,7 +39,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any, Callable, Iterator, Optional, Sequence
+from typing import Any, Callable, Iterator, Optional, Sequence, Union
 
 from base import TEMP_TAG, config_hash, sha256_file, write_bytes_atomic
 from workflows.errors import WorkDirBusy
@@ -50,6 +50,7 @@ FRAME_DIGITS = 6  # frame ids in file names are zero-padded like KITTI's
 SEQUENCE_RESULT_NAME = "sequence"  # file stem of per-sequence results
 MANIFEST_NAME = "manifest.json"
 LOCK_NAME = ".lock"
+DEFAULT_WORK_DIR = ".work"  # under the output folder, when workflow.work_dir is null
 PARTIAL_TAG = ".partial"  # a result computed without a failed optional input
 CHECKSUM_SUFFIX = ".sha256"  # beside every cached result: the hex SHA-256 of its bytes
 SHA256_HEX = 64
@@ -195,6 +196,11 @@ def remove_entry(result: Path) -> None:
     """Delete a cached result and its checksum file (a corrupt entry, before it is recomputed)."""
     for path in (Path(result), checksum_path(result)):
         path.unlink(missing_ok=True)
+
+
+def work_dir_for(out_dir: Union[str, Path], work_dir: Optional[Union[str, Path]] = None) -> Path:
+    """The stage cache of a run: ``work_dir`` (``workflow.work_dir``), or ``<out_dir>/.work`` when it is None."""
+    return Path(work_dir) if work_dir is not None else Path(out_dir) / DEFAULT_WORK_DIR
 
 
 @contextlib.contextmanager

@@ -10,11 +10,11 @@ from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence, TextIO
 
 from base import remove_temp_files
-from workflows.cache import partial_path, remove_entry, work_dir_lock
-from workflows.cluster import ClusterOptions, connect
+from workflows.cache import partial_path, remove_entry, work_dir_for, work_dir_lock
+from workflows.cluster import ClusterOptions, Connection, connect
 from workflows.context import RunContext
 from workflows.errors import RunOptionsError
-from workflows.fingerprint import files_fingerprint
+from workflows.fingerprint import stage_sources
 from workflows.graph import CachedCheck, Task, TaskGraph, TaskId, build_graph, downstream_of
 from workflows.graph_runners import run_in_process, run_on_dask
 from workflows.plan import RunPlan
@@ -23,8 +23,6 @@ from workflows.report import REPORT_NAME, RunReport, run_status, stage_stats, wr
 from workflows.stage import StageSpec
 from workflows.status import CACHED, CANCELLED, PENDING, SKIPPED
 from workflows.task_runner import Outcome
-
-DEFAULT_WORK_DIR = ".work"  # under the output folder, when workflow.work_dir is null
 
 
 @dataclass(frozen=True)
@@ -115,84 +113,139 @@ def run_stages(
     """
     stream = stream or sys.stderr
     out_dir = Path(context.out_dir)
-    work_dir = Path(options.work_dir) if options.work_dir is not None else out_dir / DEFAULT_WORK_DIR
     report_path = Path(options.report_path) if options.report_path is not None else out_dir / REPORT_NAME
     check_options(specs, options)  # before anything is written
-    specs_by_name = {s.name: s for s in specs}
-    sources = functools.partial(_sources, context)
-    with work_dir_lock(work_dir):
-        started = time.time()
-        removed = remove_temp_files(work_dir, out_dir)
-        graph = build_graph(
-            specs, plan, context.config, context.dataset_id, work_dir, options.force, sources, hooks.check_cached
-        )
-        _say(stream, _graph_line(graph, work_dir, removed))
-        if hooks.prepare is not None:
-            hooks.prepare(graph)
-        outcomes: dict = {}
-        rounds = _Rounds(graph)
-        interrupted = False
-        # Nothing to compute (a finished run, re-run): no cluster to start.
-        where = cluster if sum(graph.counts(PENDING).values()) else ClusterOptions(workers=0)
+    run = _Run(specs, plan, context, options, hooks, stream)
+    with work_dir_lock(run.work_dir):
         try:
-            with connect(where) as conn:
-                _say(
-                    stream,
-                    f"running on {conn.description}" + (f"; dashboard {conn.dashboard}" if conn.dashboard else ""),
-                )
-                setup_s = time.time() - started
-                try:
-                    _run_graph(conn, graph, context, specs_by_name, options, stream, outcomes)
-                    corrupt = _corrupt_entries(graph, outcomes)
-                    if corrupt and not any(o.status == CANCELLED for o in outcomes.values()):
-                        # Second round, once: the corrupt entries are gone, so their tasks are pending.
-                        _say(stream, _repair_line(corrupt))
-                        for path, _ in corrupt.values():
-                            remove_entry(Path(path))
-                        _remove_partial_results(outcomes.values())  # their tasks run again in this round
-                        done_ok = {t for t, o in outcomes.items() if o.ok and not o.partial}
-                        again = build_graph(
-                            specs,
-                            plan,
-                            context.config,
-                            context.dataset_id,
-                            work_dir,
-                            (),
-                            sources,
-                            _skip_done(done_ok, hooks.check_cached),
-                        )
-                        if hooks.prepare is not None:
-                            hooks.prepare(again)
-                        rounds.add(again, {tid: why for tid, (_, why) in corrupt.items()})
-                        _run_graph(conn, again, context, specs_by_name, options, stream, outcomes)
-                except KeyboardInterrupt:
-                    interrupted = True
-                finished = time.time()  # before the cluster shuts down
-            done = [outcomes[t] for t in rounds.tasks if t in outcomes]
-            report = RunReport(
-                status=run_status(done, interrupted),
-                stages=stage_stats(graph.stage_order, done, rounds.counts()),
-                outcomes=done,
-                cluster=conn.description,
-                dashboard=conn.dashboard,
-                started=started,
-                finished=finished,
-                frames=plan.frame_count,
-                removed_temp_files=removed,
-                setup_s=setup_s,
-                rerun=_listed(graph.rerun),
-                repaired=_listed(rounds.repaired),
-            )
-            write_manifest(work_dir, rounds.keys(), done, started)
+            report = run.execute(cluster)
+            write_manifest(run.work_dir, run.rounds.keys(), report.outcomes, report.started)
             report.write(report_path)
-            if hooks.finish is not None and not interrupted:
+            if hooks.finish is not None and not run.interrupted:
                 hooks.finish(report)
         finally:
-            _remove_partial_results(outcomes.values())
+            _remove_partial_results(run.outcomes.values())
     _say(stream, format_summary(report, str(report_path)))
-    if interrupted:
+    if run.interrupted:
         raise KeyboardInterrupt
     return report
+
+
+class _Run:
+    """One call of :func:`run_stages` inside the work-directory lock: its graphs, rounds and outcomes.
+
+    ``outcomes`` fills as tasks end (kept on an interrupt); ``interrupted``
+    says whether Ctrl-C stopped the run.
+    """
+
+    def __init__(
+        self,
+        specs: Sequence[StageSpec],
+        plan: RunPlan,
+        context: RunContext,
+        options: RunOptions,
+        hooks: RunHooks,
+        stream: TextIO,
+    ):
+        self.specs = specs
+        self.specs_by_name = {s.name: s for s in specs}
+        self.plan = plan
+        self.context = context
+        self.options = options
+        self.hooks = hooks
+        self.stream = stream
+        self.work_dir = work_dir_for(context.out_dir, options.work_dir)
+        self.outcomes: dict[TaskId, Outcome] = {}
+        self.rounds: Optional[_Rounds] = None
+        self.interrupted = False
+        self.started = self.setup_s = self.finished = 0.0  # wall-clock seconds, setup seconds
+        self.removed = 0  # leftovers of killed writers removed at the start
+
+    def execute(self, cluster: ClusterOptions) -> RunReport:
+        """Clear leftovers, build the graph, run it (and the repair round) on the cluster; the run's report."""
+        self.started = time.time()
+        self.removed = remove_temp_files(self.work_dir, Path(self.context.out_dir))
+        graph = self._graph(self.options.force, self.hooks.check_cached)
+        _say(self.stream, _graph_line(graph, self.work_dir, self.removed))
+        self._prepare(graph)
+        self.rounds = _Rounds(graph)
+        # Nothing to compute (a finished run, re-run): no cluster to start.
+        where = cluster if sum(graph.counts(PENDING).values()) else ClusterOptions(workers=0)
+        with connect(where) as conn:
+            dashboard = f"; dashboard {conn.dashboard}" if conn.dashboard else ""
+            _say(self.stream, f"running on {conn.description}{dashboard}")
+            self.setup_s = time.time() - self.started
+            try:
+                self._run_graph(conn, graph)
+                self._repair(conn, graph)
+            except KeyboardInterrupt:
+                self.interrupted = True
+            self.finished = time.time()  # before the cluster shuts down
+        return self._report(graph, conn)
+
+    def _report(self, graph: TaskGraph, conn: Connection) -> RunReport:
+        """The report of the rounds run, from every outcome known."""
+        done = [self.outcomes[t] for t in self.rounds.tasks if t in self.outcomes]
+        return RunReport(
+            status=run_status(done, self.interrupted),
+            stages=stage_stats(graph.stage_order, done, self.rounds.counts()),
+            outcomes=done,
+            cluster=conn.description,
+            dashboard=conn.dashboard,
+            started=self.started,
+            finished=self.finished,
+            frames=self.plan.frame_count,
+            removed_temp_files=self.removed,
+            setup_s=self.setup_s,
+            rerun=_listed(graph.rerun),
+            repaired=_listed(self.rounds.repaired),
+        )
+
+    def _graph(self, force: Iterable[str], check: Optional[CachedCheck]) -> TaskGraph:
+        ctx = self.context
+        sources = functools.partial(stage_sources, ctx)
+        return build_graph(self.specs, self.plan, ctx.config, ctx.dataset_id, self.work_dir, force, sources, check)
+
+    def _prepare(self, graph: TaskGraph) -> None:
+        if self.hooks.prepare is not None:
+            self.hooks.prepare(graph)
+
+    def _repair(self, conn: Connection, graph: TaskGraph) -> None:
+        """The second round, once: delete the corrupt entries the first round met and run what needs them."""
+        corrupt = _corrupt_entries(graph, self.outcomes)
+        if not corrupt or any(o.status == CANCELLED for o in self.outcomes.values()):
+            return
+        _say(self.stream, _repair_line(corrupt))
+        for path, _ in corrupt.values():
+            remove_entry(Path(path))
+        _remove_partial_results(self.outcomes.values())  # their tasks run again in this round
+        done_ok = {t for t, o in self.outcomes.items() if o.ok and not o.partial}
+        again = self._graph((), _skip_done(done_ok, self.hooks.check_cached))  # the corrupt entries are pending
+        self._prepare(again)
+        self.rounds.add(again, {tid: why for tid, (_, why) in corrupt.items()})
+        self._run_graph(conn, again)
+
+    def _run_graph(self, conn: Connection, graph: TaskGraph) -> None:
+        """Run one round, recording outcomes as they come (kept on an interrupt).
+
+        In a repair round a task the first round ran keeps its first outcome
+        unless it ran again (the second round finds its result cached).
+        """
+        outcomes, options = self.outcomes, self.options
+        progress = RunProgress(graph.counts(), self.stream, enabled=options.progress)
+        with progress:
+
+            def on_outcome(outcome: Outcome) -> None:
+                first = outcomes.get(outcome.id)
+                if not (outcome.status == CACHED and first is not None and first.ok):
+                    outcomes[outcome.id] = outcome
+                progress.update(outcome)
+
+            args = (graph, self.context, self.specs_by_name, options.retries, options.fail_fast, on_outcome)
+            if conn.client is None:
+                run_in_process(*args)
+            else:
+                run_on_dask(conn.client, *args)
 
 
 class _Rounds:
@@ -216,29 +269,6 @@ class _Rounds:
 
     def keys(self) -> dict[TaskId, str]:
         return {tid: t.key for tid, t in self.tasks.items()}
-
-
-def _run_graph(
-    conn, graph: TaskGraph, context: RunContext, specs: dict, options: RunOptions, stream: TextIO, outcomes: dict
-) -> None:
-    """Run one round, recording outcomes in ``outcomes`` as they come (kept on an interrupt).
-
-    In a repair round a task the first round ran keeps its first outcome
-    unless it ran again (the second round finds its result cached).
-    """
-    progress = RunProgress(graph.counts(), stream, enabled=options.progress)
-    with progress:
-
-        def on_outcome(outcome: Outcome) -> None:
-            first = outcomes.get(outcome.id)
-            if not (outcome.status == CACHED and first is not None and first.ok):
-                outcomes[outcome.id] = outcome
-            progress.update(outcome)
-
-        if conn.client is None:
-            run_in_process(graph, context, specs, options.retries, options.fail_fast, on_outcome)
-        else:
-            run_on_dask(conn.client, graph, context, specs, options.retries, options.fail_fast, on_outcome)
 
 
 def _corrupt_entries(graph: TaskGraph, outcomes: dict) -> dict[TaskId, tuple[str, str]]:
@@ -273,11 +303,6 @@ def _repair_line(corrupt: dict) -> str:
     names = "; ".join(f"{tid.label}: {why}" for tid, (_, why) in list(corrupt.items())[:3])
     more = f" and {len(corrupt) - 3} more" if len(corrupt) > 3 else ""
     return f"recomputing {len(corrupt)} corrupt cache entr{'y' if len(corrupt) == 1 else 'ies'} ({names}{more})"
-
-
-def _sources(context: RunContext, spec: StageSpec, sequence: str, frame: int) -> str:
-    """Fingerprint of the dataset files a frame task reads (``StageSpec.source_files``)."""
-    return files_fingerprint(spec.source_files(context, sequence, frame))
 
 
 def _remove_partial_results(outcomes: Iterable[Outcome]) -> None:

@@ -21,7 +21,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Iterable, Union
+from typing import Any, Iterable, Union
 
 MISSING = "missing"  # in place of size and time: a file that is absent now is a state too
 
@@ -39,3 +39,8 @@ def files_fingerprint(paths: Iterable[Union[str, Path]]) -> str:
     """A hex digest of the state of ``paths`` (order and duplicates do not matter)."""
     states = sorted(file_state(p) for p in {str(p) for p in paths})
     return hashlib.sha256(json.dumps(states).encode()).hexdigest()
+
+
+def stage_sources(context: Any, spec: Any, sequence: str, frame: int) -> str:
+    """The fingerprint of the dataset files a frame task reads (``StageSpec.source_files``), for its cache key."""
+    return files_fingerprint(spec.source_files(context, sequence, frame))
