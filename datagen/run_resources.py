@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Sequence, Union
 
 from datagen.readers import SequenceReader, open_sequence
-from workflows import Resource, RunContext, files_fingerprint
+from workflows import Resource, RunContext
 
 READER = "reader"
 
@@ -23,12 +23,12 @@ def open_reader(context: RunContext, sequence: str) -> SequenceReader:
     return open_sequence(Path(context.dataset), str(sequence), context.config.data)
 
 
-def reader_fingerprint(reader: SequenceReader) -> str:
-    """The state (size, mtime) of the files a reader was opened from."""
-    return files_fingerprint(reader.opened_from)
+def reader_files(reader: SequenceReader) -> Sequence[Path]:
+    """The files a reader was opened from (the engine reopens it when their size or mtime changed)."""
+    return reader.opened_from
 
 
-RESOURCES = {READER: Resource(open_reader, reader_fingerprint, ("data",))}
+RESOURCES = {READER: Resource(open_reader, reader_files, ("data",))}
 
 
 def sequence_reader(context: RunContext, sequence: str) -> SequenceReader:

@@ -39,17 +39,15 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any, Callable, Iterator, Optional, Sequence, Union
+from typing import Any, Callable, Optional, Sequence, Union
 
 from base import TEMP_TAG, config_hash, sha256_file, write_bytes_atomic
-from workflows.errors import WorkDirBusy
-from workflows.locks import exclusive_lock
+from workflows.locks import folder_lock
 
 KEY_LENGTH = 16  # hex digits of sha256 kept in file names
 FRAME_DIGITS = 6  # frame ids in file names are zero-padded like KITTI's
 SEQUENCE_RESULT_NAME = "sequence"  # file stem of per-sequence results
 MANIFEST_NAME = "manifest.json"
-LOCK_NAME = ".lock"
 DEFAULT_WORK_DIR = ".work"  # under the output folder, when workflow.work_dir is null
 PARTIAL_TAG = ".partial"  # a result computed without a failed optional input
 CHECKSUM_SUFFIX = ".sha256"  # beside every cached result: the hex SHA-256 of its bytes
@@ -203,9 +201,8 @@ def work_dir_for(out_dir: Union[str, Path], work_dir: Optional[Union[str, Path]]
     return Path(work_dir) if work_dir is not None else Path(out_dir) / DEFAULT_WORK_DIR
 
 
-@contextlib.contextmanager
-def work_dir_lock(work_dir: Path) -> Iterator[Path]:
-    """Hold an exclusive lock on ``work_dir`` for one run (``WORK/.lock``, :func:`workflows.locks.exclusive_lock`).
+def work_dir_lock(work_dir: Path) -> contextlib.AbstractContextManager[Path]:
+    """Hold an exclusive lock on ``work_dir`` for one run (``WORK/.lock``, :func:`workflows.locks.folder_lock`).
 
     The kernel releases it when the process dies, so a killed run never
     leaves a stale lock.
@@ -213,17 +210,7 @@ def work_dir_lock(work_dir: Path) -> Iterator[Path]:
     Raises:
         WorkDirBusy: another live run holds it (the message names the holder).
     """
-    work_dir = Path(work_dir)
-    path = work_dir / LOCK_NAME
-
-    def busy(holder: str) -> WorkDirBusy:
-        return WorkDirBusy(
-            f"{work_dir} is in use by another running command ({holder}; it holds {path}); "
-            "wait for it or use another folder"
-        )
-
-    with exclusive_lock(path, busy) as held:
-        yield held
+    return folder_lock(work_dir)
 
 
 def read_manifest(work_dir: Path) -> dict:

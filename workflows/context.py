@@ -14,11 +14,12 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Hashable, Iterator, Mapping, Optional, Union
+from typing import Any, Callable, Hashable, Iterable, Iterator, Mapping, Optional, Union
 
 from base import atomic_path, config_hash
 from workflows import worker_state
 from workflows.cache import stage_digest
+from workflows.fingerprint import files_fingerprint
 
 
 @dataclass(frozen=True)
@@ -29,18 +30,24 @@ class Resource:
         open: ``open(context, *key) -> object``; a module-level function (or
             a ``functools.partial`` of one), since it travels to workers by
             reference.
-        fingerprint: optional ``fingerprint(object) -> str`` of the files the
-            object was opened from. A worker process outlives runs (an
-            existing cluster serves many commands), so a kept object whose
-            fingerprint has changed since it was opened is opened again.
+        source_files: optional ``source_files(object) -> paths`` of the
+            files the object was opened from. A worker process outlives runs
+            (an existing cluster serves many commands), so a kept object
+            whose files changed since it was opened (their size or
+            modification time, :func:`workflows.fingerprint.files_fingerprint`)
+            is opened again.
         config_sections: config sections the object depends on (dotted
             paths, as ``StageSpec.config_sections``); another value opens
             another object.
     """
 
     open: Callable[..., Any]
-    fingerprint: Optional[Callable[[Any], str]] = None
+    source_files: Optional[Callable[[Any], Iterable[Union[str, Path]]]] = None
     config_sections: tuple[str, ...] = ()
+
+    def state(self, obj: Any) -> Optional[str]:
+        """The fingerprint of the files ``obj`` was opened from (None without ``source_files``)."""
+        return files_fingerprint(self.source_files(obj)) if self.source_files is not None else None
 
 
 @dataclass(frozen=True)
@@ -87,10 +94,10 @@ class RunContext:
 
         def open_it() -> tuple[Any, Optional[str]]:
             obj = spec.open(self, *key)
-            return obj, spec.fingerprint(obj) if spec.fingerprint else None
+            return obj, spec.state(obj)
 
         obj, state = worker_state.get_or_create(cache_key, open_it)
-        if spec.fingerprint is not None and spec.fingerprint(obj) != state:
+        if spec.source_files is not None and spec.state(obj) != state:
             worker_state.forget(cache_key)
             obj, state = worker_state.get_or_create(cache_key, open_it)
         return obj

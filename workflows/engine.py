@@ -58,15 +58,17 @@ class RunHooks:
             (:data:`workflows.graph.CachedCheck`); a reason runs the task
             again, e.g. because the files it wrote outside the cache are
             missing or differ. ``load()`` gives the cached result.
-        prepare: ``prepare(graph)`` after a graph is built and before any of
-            its tasks runs (once per round, see :func:`run_stages`).
+        prepare: ``prepare(to_compute)`` after a graph is built and before
+            any of its tasks runs (once per round, see :func:`run_stages`):
+            ``to_compute`` lists the ids (``stage``, ``sequence``, ``frame``)
+            of the tasks the round is about to compute, in graph order.
         finish: ``finish(report)`` once every task has ended, after the
             report and the manifest are written and while partial results
             are still readable at their outcomes' paths.
     """
 
     check_cached: Optional[CachedCheck] = None
-    prepare: Optional[Callable[[TaskGraph], None]] = None
+    prepare: Optional[Callable[[tuple[TaskId, ...]], None]] = None
     finish: Optional[Callable[[RunReport], None]] = None
 
 
@@ -208,7 +210,7 @@ class _Run:
 
     def _prepare(self, graph: TaskGraph) -> None:
         if self.hooks.prepare is not None:
-            self.hooks.prepare(graph)
+            self.hooks.prepare(tuple(t.id for t in graph if t.state == PENDING))
 
     def _repair(self, conn: Connection, graph: TaskGraph) -> None:
         """The second round, once: delete the corrupt entries the first round met and run what needs them."""

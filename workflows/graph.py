@@ -39,6 +39,7 @@ from workflows.cache import (
     result_path,
     stage_digest,
     task_key,
+    verify_entry,
 )
 from workflows.errors import RunOptionsError
 from workflows.plan import RunPlan
@@ -206,6 +207,7 @@ class _Builder:
         forced: set[str],
         sources: Optional[SourcesFingerprint],
         check: Optional[CachedCheck] = None,
+        verify: frozenset[str] = frozenset(),
     ):
         self.specs = {s.name: s for s in specs}
         self.plan = plan
@@ -214,6 +216,7 @@ class _Builder:
         self.forced = forced
         self.sources = sources
         self.check = check
+        self.verify = verify
         self.digests = {s.name: stage_digest(config, s.config_sections) for s in specs}
         self.tasks: dict[TaskId, Task] = {}
         self.rerun: dict[TaskId, str] = {}
@@ -280,10 +283,12 @@ class _Builder:
 
     def _check(self, tid: TaskId, spec: StageSpec, path: Path) -> Optional[str]:
         """Why a cached result must be computed again (None: it is current)."""
-        if self.check is None:
+        if self.check is None and spec.name not in self.verify:
             return None
         try:
-            why = self.check(tid, lambda: load_verified(path, spec.load))
+            if spec.name in self.verify:
+                verify_entry(path)
+            why = None if self.check is None else self.check(tid, lambda: load_verified(path, spec.load))
         except CorruptCacheEntry as exc:
             remove_entry(path)
             self.repaired[tid] = exc.why
@@ -302,6 +307,7 @@ def build_graph(
     force: Iterable[str] = (),
     sources: Optional[SourcesFingerprint] = None,
     check: Optional[CachedCheck] = None,
+    verify: Iterable[str] = (),
 ) -> TaskGraph:
     """Build the graph of a run.
 
@@ -320,6 +326,9 @@ def build_graph(
             found in the cache (see :data:`CachedCheck`); a reason runs the
             task again (listed in ``TaskGraph.rerun``). A corrupt entry met
             by ``load`` is deleted and recomputed (``TaskGraph.repaired``).
+        verify: stages whose cached results are checked against their
+            checksums while building (one read of each file); a corrupt one
+            is deleted and recomputed (``TaskGraph.repaired``).
 
     Raises:
         ValueError: inconsistent specs, unknown forced stages, or config
@@ -327,7 +336,7 @@ def build_graph(
     """
     order = stage_order(specs)
     forced = downstream_of(specs, force)
-    builder = _Builder(specs, plan, config, dataset_id, work_dir, forced, sources, check)
+    builder = _Builder(specs, plan, config, dataset_id, work_dir, forced, sources, check, frozenset(verify))
     by_name = {s.name: s for s in specs}
     for seq in plan.sequences:
         available = frozenset(seq.available)

@@ -3,10 +3,11 @@
 :func:`exclusive_lock` takes a ``flock`` on a lock file and writes who holds
 it (pid, host, command line) into the file, so a second command that finds
 the lock taken can say who has it. The kernel releases a ``flock`` when its
-process dies, so a killed command never leaves a stale lock. The engine's
-work-directory lock (:func:`workflows.cache.work_dir_lock`) and the output
-folder lock of the commands that write into one (``datagen``'s
-``hold_out_lock``) are both built on it.
+process dies, so a killed command never leaves a stale lock.
+:func:`folder_lock` holds ``FOLDER/.lock`` that way: the engine's
+work-directory lock (:func:`workflows.cache.work_dir_lock`) and the folder
+locks of the commands that write into one (``datagen``'s output folder and
+shard folder) are all this one lock.
 """
 
 from __future__ import annotations
@@ -17,9 +18,12 @@ import os
 import socket
 import sys
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Optional, Union
+
+from workflows.errors import WorkDirBusy
 
 HOLDER_MAX_CHARS = 500  # of the holder's description read back into an error message
+LOCK_NAME = ".lock"  # the lock file of a folder
 
 
 def holder_text() -> str:
@@ -64,3 +68,33 @@ def exclusive_lock(path: Path, busy: Callable[[str], Exception]) -> Iterator[Pat
             yield path
         finally:
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Union[str, Path], busy: Optional[Callable[[str, Path], Exception]] = None) -> Iterator[Path]:
+    """Hold ``FOLDER/.lock`` (created with its folders) for the block: one command at a time uses ``folder``.
+
+    Args:
+        folder: the folder to lock.
+        busy: ``busy(holder, lock_file) -> exception`` to raise when another
+            live process holds the lock; by default a :class:`WorkDirBusy`
+            that names the folder, the holder and the lock file.
+
+    Yields:
+        The lock file's path.
+
+    Raises:
+        WorkDirBusy: (or what ``busy`` builds) another command holds the lock.
+    """
+    folder = Path(folder)
+    path = folder / LOCK_NAME
+
+    def default_busy(holder: str, lock: Path) -> Exception:
+        return WorkDirBusy(
+            f"{folder} is in use by another running command ({holder}; it holds {lock}); "
+            "wait for it or use another folder"
+        )
+
+    make = busy or default_busy
+    with exclusive_lock(path, lambda holder: make(holder, path)) as held:
+        yield held

@@ -122,6 +122,16 @@ class RunReport:
         """The outcomes with this status."""
         return [o for o in self.outcomes if o.status == status]
 
+    @property
+    def failed(self) -> list[Outcome]:
+        """The tasks that failed (after their retries), in run order."""
+        return self.with_status(FAILED)
+
+    @property
+    def skipped(self) -> list[Outcome]:
+        """The tasks skipped (a required input missing or not made), in run order."""
+        return self.with_status(SKIPPED)
+
     def to_json(self) -> dict:
         """The report as the versioned JSON document (status, times, stage statistics, failures)."""
         return {
@@ -151,11 +161,11 @@ class RunReport:
                     "attempts": o.attempts,
                     "worker": o.worker,
                 }
-                for o in self.with_status(FAILED)
+                for o in self.failed
             ],
             "skipped": [
                 {"sequence": o.id.sequence, "frame": o.id.frame, "stage": o.id.stage, "reason": o.reason}
-                for o in self.with_status(SKIPPED)
+                for o in self.skipped
             ],
             "partial": [
                 {"sequence": o.id.sequence, "frame": o.id.frame, "stage": o.id.stage}

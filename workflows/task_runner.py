@@ -34,7 +34,7 @@ from base import atomic_path, sha256_file
 from workflows.cache import CorruptCacheEntry, is_cached, load_verified, partial_path, read_checksum, write_checksum
 from workflows.graph import Dep, Task, TaskId
 from workflows.stage import SEQUENCE_SCOPE, StageSpec
-from workflows.status import CACHED, COMPUTED, FAILED, OK_STATES, SKIPPED
+from workflows.status import CACHED, CANCELLED, COMPUTED, FAILED, OK_STATES, SKIPPED
 
 
 @dataclass(frozen=True)
@@ -94,9 +94,40 @@ class Outcome:
         return self.status in OK_STATES
 
     @property
+    def computed(self) -> bool:
+        """Whether the task ran in this run and saved its result (rather than finding it cached)."""
+        return self.status == COMPUTED
+
+    @property
+    def cancelled(self) -> bool:
+        """Whether the run stopped before the task ran (``--fail-fast``, an interrupt)."""
+        return self.status == CANCELLED
+
+    @property
+    def problem(self) -> str:
+        """What went wrong, in one line: ``Type: message`` of the error, else the reason ("" when none)."""
+        if self.error is not None:
+            return f"{self.error.type}: {self.error.message}"
+        return self.reason or ""
+
+    @property
     def seconds(self) -> float:
         """Seconds of work (0 when it never ran)."""
         return max(self.finished - self.started, 0.0)
+
+    def read_result(self, load: Callable[[Path], Any]) -> Any:
+        """The task's result, ``load(path)`` once its bytes match its checksum.
+
+        Returns:
+            The result; None when the task has none (it failed, was skipped
+            or cancelled) or its file no longer matches its checksum.
+        """
+        if not (self.ok and self.path):
+            return None
+        try:
+            return load_verified(Path(self.path), load, self.checksum)
+        except CorruptCacheEntry:
+            return None
 
 
 @dataclass(frozen=True)

@@ -37,8 +37,6 @@ from datagen.readers.names import check_sequence_name
 from datagen.report.html_page import finish_run
 from datagen.run_resources import run_context
 from workflows import (
-    FAILED,
-    SKIPPED,
     RunHooks,
     RunPlan,
     SequencePlan,
@@ -175,13 +173,10 @@ def run_summary(report, plan: RunPlan, skipped, cfg, device: str, book: OutputBo
     for (stage, sequence, frame), result in sorted(book.results.items(), key=lambda kv: str(kv[0])):
         if stage == EXPORT_STAGE and (sequence, frame) in planned:
             summary.add_counts(result["counts"])
-    for o in report.outcomes:
-        frame = -1 if o.id.frame is None else o.id.frame
-        if o.status == FAILED:
-            error = f"{o.error.type}: {o.error.message}" if o.error else ""
-            summary.failures.append(FrameProblem(o.id.sequence, frame, o.id.stage, error))
-        elif o.status == SKIPPED:
-            summary.skipped.append(FrameProblem(o.id.sequence, frame, o.id.stage, o.reason or ""))
+    for problems, outcomes in ((summary.failures, report.failed), (summary.skipped, report.skipped)):
+        for o in outcomes:
+            frame = -1 if o.id.frame is None else o.id.frame
+            problems.append(FrameProblem(o.id.sequence, frame, o.id.stage, o.problem))
     for name in STAGES:
         stats = report.stages.get(name)
         summary.add_seconds(name, stats.task_s if stats else 0.0)

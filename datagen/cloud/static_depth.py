@@ -1,58 +1,33 @@
 """D_t^S of a ``build-masks`` run's keyframes: from its stage cache, or computed (and cached) when missing.
 
-The cache is found with the engine's own key computation: the depth stage's
-spec of :func:`datagen.masks.pipeline.mask_specs` for the run's config, put
-through :func:`workflows.graph.build_graph` for the requested frames, gives
-each frame's cache file exactly as ``build-masks`` does (its config
-sections, the dataset path, the state of the files it reads). A frame whose
-file is there is loaded; one whose file is missing (another config, an
-edited dataset, a cleared cache) is computed with the same stage function
-and saved into the cache under the run's work-directory lock, so a later
-``build-masks`` finds it.
+The engine's :class:`workflows.StageResults` does the work: given the
+pipeline's stages (:func:`datagen.masks.pipeline.mask_specs` for the run's
+config) and the requested frames, it finds each frame's depth result in the
+run's cache with the keys ``build-masks`` uses (its config sections, the
+dataset path, the state of the files it reads), checks it against its
+checksum, and computes a missing or corrupt one with the same stage function,
+saving it into the cache under the work-directory lock, so a later
+``build-masks`` finds it. This module only names the stage and the sequence.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
 from datagen.config import PipelineConfig
 from datagen.masks.pipeline import mask_specs
-from datagen.masks.stage_results import load_depth
 from datagen.run_resources import run_context
 from datagen.stages.types import DepthMaps
-from workflows import (
-    CACHED,
-    DEFAULT_WORK_DIR,
-    FAILED,
-    PENDING,
-    CorruptCacheEntry,
-    RunPlan,
-    SequencePlan,
-    StageSpec,
-    Task,
-    TaskCall,
-    build_graph,
-    execute_task,
-    files_fingerprint,
-    remove_entry,
-    verify_entry,
-    work_dir_lock,
-)
+from workflows import RunPlan, SequencePlan, StageResults, TaskFailed
 
 DEPTH_STAGE = "depth"
 
 
 class StaticDepthError(RuntimeError):
     """D_t^S of a frame could not be computed (the message names the frame and the error)."""
-
-
-def work_dir_of(config: PipelineConfig, out: Path) -> Path:
-    """The run's stage cache: ``workflow.work_dir``, or ``OUT/.work`` (as ``build-masks``)."""
-    return Path(config.workflow.work_dir) if config.workflow.work_dir is not None else Path(out) / DEFAULT_WORK_DIR
 
 
 @dataclass
@@ -78,49 +53,32 @@ class StaticDepth:
     def __init__(
         self, dataset: Path, reader: Any, frames: tuple[int, ...], config: PipelineConfig, out: Path, device: str
     ):
-        self.context = run_context(dataset, [reader.name], config, out, device)
-        self.work_dir = work_dir_of(config, out)
-        self.spec: StageSpec = next(s for s in mask_specs(config) if s.name == DEPTH_STAGE)
-        plan = RunPlan((SequencePlan(reader.name, tuple(frames), tuple(reader.frame_ids)),), config.data.dilation)
-        graph = build_graph([self.spec], plan, config, self.context.dataset_id, self.work_dir, (), self._sources)
         self.sequence = reader.name
-        self.tasks: dict[int, Task] = {t.id.frame: t for t in graph}
-        self.counts = DepthCounts()
-        for frame, task in self.tasks.items():
-            if task.state == CACHED:
-                self.tasks[frame] = self._unless_corrupt(task)
-
-    @staticmethod
-    def _unless_corrupt(task: Task) -> Task:
-        # As the engine does: a truncated or damaged entry counts as missing and is computed again.
-        try:
-            verify_entry(task.path)
-        except CorruptCacheEntry:
-            remove_entry(task.path)
-            return dataclasses.replace(task, state=PENDING)
-        return task
-
-    def _sources(self, spec: StageSpec, sequence: str, frame: int) -> str:
-        # The fingerprint the engine puts into frame-stage keys (workflows.engine.run_stages).
-        return files_fingerprint(spec.source_files(self.context, sequence, frame))
+        self.frames = tuple(frames)
+        context = run_context(dataset, [reader.name], config, out, device)
+        plan = RunPlan((SequencePlan(reader.name, self.frames, tuple(reader.frame_ids)),), config.data.dilation)
+        self.results = StageResults(mask_specs(config), DEPTH_STAGE, plan, context, config.workflow.work_dir)
+        self.work_dir = self.results.work_dir  # the run's stage cache
 
     @property
     def missing(self) -> int:
         """Frames whose D_t^S is not in the cache (to be computed)."""
-        return sum(t.state == PENDING for t in self.tasks.values())
+        return self.results.missing
+
+    @property
+    def counts(self) -> DepthCounts:
+        """Frames served so far: loaded from the cache, computed."""
+        return DepthCounts(self.results.loaded, self.results.computed)
 
     @contextlib.contextmanager
     def session(self) -> Iterator["StaticDepth"]:
         """Hold the work directory's lock while frames are computed into it (nothing to hold when all are cached)."""
-        if not self.missing:
-            yield self
-            return
-        with work_dir_lock(self.work_dir):
+        with self.results.session():
             yield self
 
     def path(self, frame_id: int) -> Path:
         """The cache file of a frame's depth result."""
-        return self.tasks[frame_id].path
+        return self.results.path(self.sequence, frame_id)
 
     def __call__(self, frame_id: int) -> DepthMaps:
         """The depth maps of ``frame_id`` (D_t^S: ``static``, ``static_valid``).
@@ -128,15 +86,11 @@ class StaticDepth:
         Raises:
             StaticDepthError: the frame is not planned, or computing it failed.
         """
-        task = self.tasks.get(frame_id)
-        if task is None:
+        if frame_id not in self.frames:
             raise StaticDepthError(f"sequence {self.sequence}, frame {frame_id}: no depth task (not planned)")
-        if task.state == CACHED and task.path.is_file():
-            self.counts.cached += 1
-            return load_depth(task.path)
-        outcome = execute_task(self.context, TaskCall.of(task), {DEPTH_STAGE: self.spec}, 0)
-        if outcome.status == FAILED or outcome.path is None:
-            why = f"{outcome.error.type}: {outcome.error.message}" if outcome.error else outcome.reason
-            raise StaticDepthError(f"sequence {self.sequence}, frame {frame_id}: computing D_t^S failed: {why}")
-        self.counts.computed += outcome.status != CACHED
-        return load_depth(Path(outcome.path))
+        try:
+            return self.results.get(self.sequence, frame_id)
+        except TaskFailed as exc:
+            raise StaticDepthError(
+                f"sequence {self.sequence}, frame {frame_id}: computing D_t^S failed: {exc.why}"
+            ) from None

@@ -4,7 +4,7 @@ Every command that writes into a mask output folder (``datagen
 build-masks``, and the commands that add files beside the masks) holds
 ``OUT/.lock`` while it writes. The lock is on OUT itself, not on the stage
 cache, so two commands with different ``workflow.work_dir`` cannot share
-one OUT either. It is a ``flock`` (:func:`workflows.locks.exclusive_lock`):
+one OUT either. It is the engine's folder lock (:func:`workflows.locks.folder_lock`, a ``flock``):
 the kernel drops it when its process dies, so a killed command never blocks
 the next one, and the file says who holds it.
 """
@@ -15,7 +15,7 @@ import contextlib
 from pathlib import Path
 from typing import Iterator, Union
 
-from workflows import WorkDirBusy, exclusive_lock
+from workflows import WorkDirBusy, folder_lock
 
 OUT_LOCK_NAME = ".lock"
 
@@ -43,13 +43,12 @@ def hold_out_lock(out: Path) -> Iterator[Path]:
         OutputFolderBusy: another command holds it; the message names the
             lock file and the holder (pid, host, command line).
     """
-    path = out_lock_path(out)
 
-    def busy(holder: str) -> OutputFolderBusy:
+    def busy(holder: str, lock: Path) -> OutputFolderBusy:
         return OutputFolderBusy(
-            f"output folder {Path(out)} is in use by another running command ({holder}; it holds {path}); "
+            f"output folder {Path(out)} is in use by another running command ({holder}; it holds {lock}); "
             "wait for it or use another --out"
         )
 
-    with exclusive_lock(path, busy) as held:
+    with folder_lock(out, busy) as held:
         yield held

@@ -20,14 +20,14 @@ All of it runs in the command's process, while it holds OUT's lock.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Iterable
 
 from datagen.masks.export import OUTPUT_STAGES, result_files
 from datagen.masks.outputs import PathLike, summary_path
 from datagen.masks.record import PARTIAL, WRITTEN, OutputRecord, RecordCheck, relative_name, write_files
 from datagen.masks.stage_results import load_json
 from datagen.masks.summary import RunSummary, summary_bytes
-from workflows import PENDING, CorruptCacheEntry, RunHooks, RunReport, TaskGraph, load_verified
+from workflows import RunReport
 
 SUMMARY_OWNER = ("summary", None, None)
 REPORT_OWNER = ("report", None, None)  # OUT/run-config.yaml and OUT/report.html, rewritten by every run
@@ -50,15 +50,13 @@ class OutputBook:
         self.results: dict[tuple, dict] = {}  # (stage, sequence, frame) -> result of the output tasks that ended well
         self.removed: list[str] = []  # files deleted from OUT by finish
 
-    def hooks(self) -> RunHooks:
-        """The engine hooks: check cached output tasks, prepare, finish."""
-        return RunHooks(check_cached=self.check, prepare=self.prepare, finish=self.finish)
+    def prepare(self, to_compute: Iterable[Any]) -> None:
+        """Mark the files of the output tasks about to run, drop the old summary, save the record.
 
-    def prepare(self, graph: TaskGraph) -> None:
-        """Mark the files of the output tasks about to run, drop the old summary, save the record."""
-        owners = [
-            (t.id.stage, t.id.sequence, t.id.frame) for t in graph if t.state == PENDING and t.id.stage in OUTPUT_STAGES
-        ]
+        Args:
+            to_compute: the ids (``stage``, ``sequence``, ``frame``) of the tasks the engine is about to compute.
+        """
+        owners = [(t.stage, t.sequence, t.frame) for t in to_compute if t.stage in OUTPUT_STAGES]
         self.record.mark_rewriting(owners)
         summary_path(self.out).unlink(missing_ok=True)
         self.record.drop(SUMMARY_OWNER)
@@ -79,7 +77,7 @@ class OutputBook:
             if o.id.stage not in OUTPUT_STAGES:
                 continue
             owner = (o.id.stage, o.id.sequence, o.id.frame)
-            result = self._result(o)
+            result = o.read_result(load_json)  # None: not written (the next run redoes it)
             if result is None:
                 self.results.pop(owner, None)
                 self._remove(self.record.drop(owner))
@@ -100,14 +98,6 @@ class OutputBook:
     def summary_name(self) -> str:
         """``summary.json``, as the record names it."""
         return relative_name(self.out, summary_path(self.out))
-
-    def _result(self, outcome: Any) -> Optional[dict]:
-        if not (outcome.ok and outcome.path):
-            return None
-        try:
-            return load_verified(Path(outcome.path), load_json, outcome.checksum)
-        except CorruptCacheEntry:
-            return None  # counted as not written: the next run redoes it
 
     def _remove(self, names: list[str]) -> None:
         self.record.remove_files(names)

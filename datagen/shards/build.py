@@ -32,17 +32,7 @@ from datagen.shards.pipeline import STAGE, shard_specs, unit_plan
 from datagen.shards.plan import BuildPlan, ShardBuild, plan_build
 from datagen.shards.shard_task import ShardResult, load_result
 from monorec import shard_format as contract
-from workflows import (
-    CANCELLED,
-    COMPUTED,
-    OK_STATES,
-    ClusterOptions,
-    Outcome,
-    RunOptions,
-    RunReport,
-    run_stages,
-    work_dir_lock,
-)
+from workflows import ClusterOptions, Outcome, RunOptions, RunReport, folder_lock, run_stages
 
 
 class ShardBuildError(RuntimeError):
@@ -138,7 +128,7 @@ def run_plan(
     start = time.monotonic() if start is None else start
     config, out = plan.config, plan.out
     out.mkdir(parents=True, exist_ok=True)
-    with work_dir_lock(out):  # one build per shard folder, whatever its work folder
+    with folder_lock(out):  # one build per shard folder, whatever its work folder
         previous = _previous_hashes(out)
         _clean(out, {t.file for t in plan.tasks})
         build = plan.build(force, previous)
@@ -188,12 +178,12 @@ def _results(build: ShardBuild, report: RunReport) -> tuple[list[ShardResult], s
     failures: list[tuple[str, str]] = []
     for task in build.tasks:
         o = outcomes.get(task.index)
-        if o is None or o.status not in OK_STATES or o.path is None:
+        if o is None or not o.ok or o.path is None:
             failures.append((task.file, _why(o)))
             continue
         result = load_result(Path(o.path))
         results.append(result)
-        if o.status == COMPUTED and result.rebuilt:
+        if o.computed and result.rebuilt:
             rebuilt.add(task.file)
     if failures:
         raise ShardBuildError(failures, len(build.tasks), report)
@@ -201,11 +191,9 @@ def _results(build: ShardBuild, report: RunReport) -> tuple[list[ShardResult], s
 
 
 def _why(outcome: Optional[Outcome]) -> str:
-    if outcome is None or outcome.status == CANCELLED:
+    if outcome is None or outcome.cancelled:
         return "not run: the build stopped at the first failure (--fail-fast)"
-    if outcome.error is not None:
-        return f"{outcome.error.type}: {outcome.error.message}"
-    return outcome.reason or outcome.status
+    return outcome.problem or outcome.status
 
 
 def _sequence_entries(plan: BuildPlan, records: Sequence[SampleRecord]) -> list[dict]:

@@ -7,7 +7,8 @@ import os
 import pytest
 from toy_data import toy_config
 
-from workflows.cache import WorkDirBusy, result_path, stage_digest, task_key, work_dir_lock
+from workflows.cache import result_path, stage_digest, task_key, work_dir_lock
+from workflows.errors import WorkDirBusy
 
 
 def test_digest_depends_only_on_listed_sections():

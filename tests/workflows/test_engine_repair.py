@@ -8,9 +8,8 @@ from toy_data import toy_config, toy_context
 from toy_run import toy_specs
 from wf_support import SEQ, TOY_FRAMES, output_files, run_toy
 
-from workflows import ClusterOptions, RunOptions, RunPlan, run_stages
+from workflows import ClusterOptions, RunHooks, RunOptions, RunPlan, run_stages
 from workflows.cache import is_cached, read_manifest, verify_entry
-from workflows.engine import RunHooks
 
 
 def _entry(work, stage, frame):
@@ -91,8 +90,8 @@ def test_hooks_rerun_stale_tasks_prepare_and_finish(reference, tmp_path):
         gone = not (out / f"sequences/{SEQ}/index_mask.json").is_file()
         return "index_mask.json is missing" if task_id.stage == "export" and gone else None
 
-    def prepare(graph):
-        calls.append(("prepare", sorted(t.id.stage for t in graph if t.state == "pending")))
+    def prepare(to_compute):
+        calls.append(("prepare", sorted(tid.stage for tid in to_compute)))
 
     def finish(report):
         calls.append(("finish", report.status, [p for p in (out / ".work").rglob(".*.partial*")]))

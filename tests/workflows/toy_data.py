@@ -20,7 +20,6 @@ import numpy as np
 
 from base.config import load_config, section, setting
 from workflows.context import Resource, RunContext
-from workflows.fingerprint import files_fingerprint
 
 TOY_SIZE = (32, 64)  # H, W of the toy images
 READER = "reader"
@@ -147,11 +146,11 @@ def open_toy_reader(context: RunContext, sequence: str) -> ToyReader:
     return ToyReader(Path(context.dataset), sequence)
 
 
-def toy_reader_fingerprint(reader: ToyReader) -> str:
-    return files_fingerprint(reader.opened_from)
+def toy_reader_files(reader: ToyReader) -> tuple[Path, ...]:
+    return reader.opened_from
 
 
-TOY_RESOURCES = {READER: Resource(open_toy_reader, toy_reader_fingerprint, ("data",))}
+TOY_RESOURCES = {READER: Resource(open_toy_reader, toy_reader_files, ("data",))}
 
 
 def toy_context(dataset: Path, sequences: Sequence[str], config, out: Path, device: str = "cpu") -> RunContext:

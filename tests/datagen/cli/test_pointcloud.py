@@ -144,16 +144,17 @@ def test_two_sequences_and_a_held_lock_are_refused(small_synth, out, tmp_path, c
 
 def test_static_depth_finds_the_files_the_engine_wrote(small_synth, small_masks):
     """StaticDepth's cache paths are the depth results build-masks recorded in its cache manifest."""
-    from datagen.cloud.static_depth import StaticDepth, work_dir_of
+    from datagen.cloud.static_depth import StaticDepth
     from datagen.readers import open_sequence
 
     cfg = recorded_config(small_masks)
     reader = open_sequence(small_synth, "00", cfg.data)
     frames = tuple(outputs.list_masks(small_masks, "00"))
     depth = StaticDepth(small_synth, reader, frames, cfg, small_masks, "cpu")
-    manifest = json.loads((work_dir_of(cfg, small_masks) / "manifest.json").read_text())
+    assert depth.work_dir == small_masks / ".work"  # the run's default: workflow.work_dir is null
+    manifest = json.loads((depth.work_dir / "manifest.json").read_text())
     engine = {t["frame"]: t["path"] for t in manifest["tasks"] if t["stage"] == "depth"}
     assert depth.missing == 0
-    assert {f: depth.path(f).relative_to(work_dir_of(cfg, small_masks)).as_posix() for f in frames} == engine
+    assert {f: depth.path(f).relative_to(depth.work_dir).as_posix() for f in frames} == engine
     maps = depth(frames[0])
     assert maps.static.shape == (64, 128) and maps.static_valid.any() and depth.counts.cached == 1
