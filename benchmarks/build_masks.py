@@ -4,19 +4,22 @@ Cases, on one synthetic sequence (``datagen synth``, 256 x 512):
 
 1. ``classical``: configs/classical.yaml (files instances, classical depth,
    weight-free SSIM error, the improved moving rule);
-2. ``classical-old-depth``: the same with the classical depth stage as it was
-   before its OpenCV plane sweep (benchmarks/depth_classical_baseline.py, a
-   frozen copy), put in the stage's place: old and new depth in one run;
+2. ``classical-old-depth``: the classical depth stage as it was before its
+   OpenCV plane sweep: classical.yaml run by the code of commit bb10e02
+   (``--baseline-commit``, checked out in a git worktree; or
+   ``--baseline-code DIR``) with that checkout's configs/classical.yaml, in
+   a child process that stays up for every repeat (benchmarks/common.py):
+   old and new depth in one run, the old pipeline around the old stage;
 3. ``maskrcnn``: classical with Mask R-CNN instances (random weights: a
    forward pass costs the same whatever the weights; torchvision's default
    internal size, shorter side 800);
 4. ``vgg16``: classical with the VGG-16 perceptual error (random weights);
 5. ``maskrcnn+vgg16``: both (the paper's learned parts, classical depth).
 
-Each case runs ``--repeats`` times in this process (``--workers 0``), each time
-into a fresh output folder (nothing cached) and with models built anew; the
-repeats of the cases alternate, so machine load hits them alike. Per stage the
-table gives the median of the per-frame task times over all frames and
+Each case runs ``--repeats`` times in this process (``--workers 0``; the old
+code in its child process), each time into a fresh output folder (nothing
+cached) and with models built anew; the repeats of the cases alternate, so
+machine load hits them alike. Per stage the table gives the median of the per-frame task times over all frames and
 repeats; the first task of a model-using stage includes building the model,
 which the median leaves out (the ``setup s`` column gives the median of those
 first tasks). ``frames/s`` is frames over the run's wall time, median over
@@ -27,26 +30,27 @@ official-algorithm cost volume (benchmarks/official_baseline.py; batch 1,
 256 x 512, 2 frames, 32 depth steps). The summary gives, per thread count,
 the classical depth stage old and new (s/frame, new / old; goal <= 0.25) and
 whole-pipeline seconds per frame (wall time / frames: in-process, setup and
-export included) with the old and the new depth stage, and each over the
-official cost volume's seconds (goal for the new <= 0.4).
+export included) of the old and the new code, and each over the official
+cost volume's seconds (goal for the new <= 0.4).
 
     python benchmarks/build_masks.py [--frames 8] [--repeats 3] [--threads 1 2] [--cases classical vgg16]
+        [--baseline-commit REV | --baseline-code DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Optional
 
-REPO = Path(__file__).resolve().parents[1]
-HERE = Path(__file__).resolve().parent
-CONFIG = REPO / "configs" / "classical.yaml"
+import common
+
+CONFIG = Path("configs") / "classical.yaml"  # of this checkout, and of the baseline's
 SIZE = (256, 512)
 OLD_DEPTH = "classical-old-depth"
 CASES = {
@@ -69,73 +73,60 @@ OPTIONS_GOAL = 1.5  # classical.yaml as shipped over the same with issue 13's op
 CASES["classical-off"] = ["moving.far_frames=0", "match.track_frames=1"]
 
 
-def run_case(dataset: Path, overrides: list[str], out: Path, threads: int):
-    """One build-masks run in this process with ``threads`` CPU threads per stage task; returns its RunReport."""
+def run_case(config: str, dataset: str, overrides: list[str], out: str, threads: int) -> dict:
+    """One build-masks run in this process with ``threads`` CPU threads per stage task, models built anew.
+
+    Also served to the baseline code (arguments and result are JSON). Returns
+    ``{"status", "frames", "wall_s", "seconds": {stage: computed tasks' seconds, in start order}}``.
+    """
     from datagen.config import load_pipeline_config
     from datagen.masks.checks import check_all
     from datagen.masks.pipeline import mask_specs, plan_frames
     from datagen.readers import open_sequences
     from datagen.run_resources import run_context
-    from workflows import ClusterOptions, RunOptions, RunPlan, run_stages
+    from workflows import ClusterOptions, RunOptions, RunPlan, run_stages, worker_state
     from workflows.plan import SequencePlan
 
+    worker_state.clear()  # models are built anew, as in a fresh process
     # NOTE: stage tasks run with workflow.threads (datagen/threads.py), not the process's thread count.
-    cfg = load_pipeline_config(CONFIG, [*overrides, f"workflow.threads={threads}"])
-    readers = open_sequences(dataset, ["00"], cfg.data)
+    cfg = load_pipeline_config(Path(config), [*overrides, f"workflow.threads={threads}"])
+    readers = open_sequences(Path(dataset), ["00"], cfg.data)
     frames, _ = plan_frames(readers, cfg)
     check_all(readers, frames, cfg)
     plan = RunPlan(tuple(SequencePlan(r.name, frames[r.name], r.frame_ids) for r in readers), cfg.data.dilation)
-    context = run_context(dataset, ("00",), cfg, out, "cpu")
+    context = run_context(Path(dataset), ("00",), cfg, Path(out), "cpu")
     with open("/dev/null", "w") as quiet:
-        return run_stages(
+        report = run_stages(
             mask_specs(cfg), plan, context, ClusterOptions(workers=0), RunOptions(progress=False), stream=quiet
         )
-
-
-@contextlib.contextmanager
-def old_depth_stage():
-    """The depth stage's classical backend replaced by the frozen baseline (the pipeline imports it per task)."""
-    sys.path.insert(0, str(HERE))
-    import depth_classical_baseline
-
-    import datagen.stages.depth_classical as stage
-
-    new = stage.classical_depth
-    stage.classical_depth = depth_classical_baseline.classical_depth
-    try:
-        yield
-    finally:
-        stage.classical_depth = new
+    done = sorted((o for o in report.outcomes if o.status == "computed"), key=lambda o: o.started)
+    seconds = {stage: [o.seconds for o in done if o.id.stage == stage] for stage in STAGES}
+    return {"status": report.status, "frames": report.frames, "wall_s": report.wall_s, "seconds": seconds}
 
 
 def official_cost_volume(threads: int):
     """A timer of the official-algorithm cost volume: batch 1, 256 x 512, 2 frames, 32 steps (seconds per call)."""
     import torch
-
-    sys.path.insert(0, str(HERE))
-    from cost_volume import make_inputs
     from official_baseline import baseline_cost_volume
 
-    inputs = make_inputs(1)
+    inputs = common.make_inputs(1)
 
     def timed() -> float:
-        saved = torch.get_num_threads()
-        torch.set_num_threads(threads)
-        try:
-            with torch.inference_mode():
-                start = time.perf_counter()
-                baseline_cost_volume(*inputs)
-                return time.perf_counter() - start
-        finally:
-            torch.set_num_threads(saved)
+        with common.torch_threads(threads), torch.inference_mode():
+            start = time.perf_counter()
+            baseline_cost_volume(*inputs)
+            return time.perf_counter() - start
 
     return timed
 
 
-def measure(dataset: Path, cases: list[str], repeats: int, threads: int, tmp: Path):
-    """Rows (case, per-stage medians, first-task medians, frames/s, s/frame) and the official cost volume's times."""
-    from workflows import worker_state
+def measure(
+    dataset: Path, cases: list[str], repeats: int, threads: int, tmp: Path, old: Optional[common.BaselineProcess]
+):
+    """Rows (case, per-stage medians, first-task medians, frames/s, s/frame) and the official cost volume's times.
 
+    ``old`` runs the ``classical-old-depth`` case, with its checkout's configs/classical.yaml.
+    """
     per_stage = {c: {s: [] for s in STAGES} for c in cases}
     setup = {c: {s: [] for s in STAGES} for c in cases}
     fps = {c: [] for c in cases}
@@ -145,21 +136,19 @@ def measure(dataset: Path, cases: list[str], repeats: int, threads: int, tmp: Pa
     official_s = []
     for r in range(repeats):
         for case in cases:
-            worker_state.clear()  # models are built anew, as in a fresh process
-            with old_depth_stage() if case == OLD_DEPTH else contextlib.nullcontext():
-                report = run_case(dataset, CASES[case], tmp / f"{case}-{threads}-{r}", threads)
-            if report.status != "ok":
-                raise RuntimeError(f"{case}: run failed ({report.status})")
-            for stage in STAGES:
-                done = sorted(
-                    (o for o in report.outcomes if o.id.stage == stage and o.status == "computed"),
-                    key=lambda o: o.started,
-                )
+            args = (str(dataset), CASES[case], str(tmp / f"{case}-{threads}-{r}"), threads)
+            if case == OLD_DEPTH:
+                report = old.call("run_case", str(old.code / CONFIG), *args)
+            else:
+                report = run_case(str(common.REPO / CONFIG), *args)
+            if report["status"] != "ok":
+                raise RuntimeError(f"{case}: run failed ({report['status']})")
+            for stage, done in report["seconds"].items():
                 if done:
-                    setup[case][stage].append(done[0].seconds)
-                    per_stage[case][stage].extend(o.seconds for o in done[1:] or done)
-            fps[case].append(report.frames / report.wall_s)
-            spf[case].append(report.wall_s / report.frames)
+                    setup[case][stage].append(done[0])
+                    per_stage[case][stage].extend(done[1:] or done)
+            fps[case].append(report["frames"] / report["wall_s"])
+            spf[case].append(report["wall_s"] / report["frames"])
         official_s.append(official())
     med = statistics.median
     rows = [
@@ -180,9 +169,9 @@ def print_table(rows, threads: int, frames: int, repeats: int) -> None:
         f"\nbuild-masks on the CPU (workflow.threads={threads}), {frames} frames of {SIZE[1]}x{SIZE[0]}, "
         f"{repeats} repeats; seconds per frame (median; index: per sequence)"
     )
-    head = f"{'case':<20}" + "".join(f"{s:>10}" for s in STAGES) + f"{'frames/s':>10}   setup s (first task)"
-    print(head)
-    print("-" * len(head))
+    common.print_head(
+        f"{'case':<20}" + "".join(f"{s:>10}" for s in STAGES) + f"{'frames/s':>10}   setup s (first task)"
+    )
     for case, med, first, fps, _ in rows:
         cells = "".join(f"{med.get(s, float('nan')):>10.3f}" for s in STAGES)
         setup_text = ", ".join(f"{s} {first[s]:.2f}" for s in ("instances", "moving") if s in first)
@@ -202,16 +191,22 @@ def main() -> int:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cases", nargs="+", default=["classical", OLD_DEPTH], choices=list(CASES))
+    common.add_baseline_options(p, common.CLASSICAL_DEPTH_BASELINE)
     args = p.parse_args()
+    common.warn_if_other_code()
 
     from datagen.synth import synthesize
 
     summary = []
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+        old = None
+        if OLD_DEPTH in args.cases:
+            old = stack.enter_context(common.BaselineProcess(Path(__file__).resolve(), common.baseline_code(args)))
+            print(f"{OLD_DEPTH}: the code of {old.code}", flush=True)
         dataset = Path(tmp) / "dataset"
         synthesize(dataset, frames=args.frames, seed=args.seed, size=SIZE)
         for threads in args.threads:
-            rows, official_s = measure(dataset, args.cases, args.repeats, threads, Path(tmp))
+            rows, official_s = measure(dataset, args.cases, args.repeats, threads, Path(tmp), old)
             print_table(rows, threads, args.frames, args.repeats)
             options_ratio(rows)
             by_case = {r[0]: r for r in rows}
@@ -221,8 +216,7 @@ def main() -> int:
         f"{'threads':>7} {'depth old':>10} {'depth new':>10} {'new/old':>8} {'pipeline old':>13} {'new':>6} "
         f"{'official cv':>12} {'pipeline/official old':>22} {'new':>6}"
     )
-    print(head)
-    print("-" * len(head))
+    common.print_head(head)
     ok = True
     for threads, by_case, official in summary:
         depth = lambda case: by_case[case][1].get("depth") if case in by_case else None
@@ -240,7 +234,7 @@ def main() -> int:
             f"{cell(over[OLD_DEPTH], '>22.3f')} {cell(over['classical'], '>6.3f')}"
         )
     print(f"goals: depth new/old <= {DEPTH_GOAL}, pipeline/official <= {PIPELINE_GOAL}: {'met' if ok else 'NOT met'}")
-    print("load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()), "(other processes share these cores)")
+    print(common.load_line())
     return 0
 
 
@@ -253,4 +247,4 @@ def options_ratio(rows) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(common.serve({"run_case": run_case}) if sys.argv[1:] == [common.SERVE_FLAG] else main())

@@ -91,7 +91,6 @@ def output_bytes(out: Path) -> dict[str, bytes]:
 
 def _depth_times(dataset: str, size: tuple[int, int], out: str, repeats: int) -> list[float]:
     """In a fresh process: seconds of the depth stage of one frame, ``repeats`` times after a warm-up."""
-    sys.path.insert(0, str(REPO))
     from datagen.config import load_pipeline_config
     from datagen.masks.pipeline import compute_depth
     from datagen.run_resources import run_context

@@ -19,61 +19,25 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
+import common
 import torch
+from common import HEIGHT, THREADS, WIDTH
+from official_baseline import baseline_cost_volume
 
-HERE = Path(__file__).resolve().parent
-HEIGHT, WIDTH, THREADS = 256, 512, 2
 TOLERANCE = 1e-3
 
 
-def make_inputs(batch: int, height: int = HEIGHT, width: int = WIDTH, seed: int = 0, device: str = "cpu"):
-    """Keyframe, pose, intrinsics, 2 frames, their poses and intrinsics (lists), depths; on ``device``.
-
-    The random images are drawn on the CPU, so every device gets the same inputs.
-    """
-    from monorec.cost_volume import cost_volume_depths
-
-    g = torch.Generator().manual_seed(seed)
-
-    def image():
-        coarse = torch.rand(batch, 3, height // 8, width // 8, generator=g)
-        smooth = torch.nn.functional.interpolate(coarse, size=(height, width), mode="bilinear", align_corners=False)
-        return 0.8 * smooth + 0.2 * torch.rand(batch, 3, height, width, generator=g) - 0.5
-
-    k = torch.eye(4)
-    k[0, 0] = k[1, 1] = 489.2307 * height / 256
-    k[0, 2], k[1, 2] = 248.3112 * width / 512, 126.6926 * height / 256
-    k = k.expand(batch, 4, 4).contiguous()
-    poses = []
-    for sign in (-1, 1):
-        p = torch.eye(4)
-        p[0, 3], p[2, 3] = 0.05 * sign, 0.8 * sign
-        a = 0.01 * sign
-        p[0, 0] = p[2, 2] = math.cos(a)
-        p[0, 2], p[2, 0] = math.sin(a), -math.sin(a)
-        poses.append(p.expand(batch, 4, 4).contiguous())
-    keyframe_pose = torch.eye(4).expand(batch, 4, 4).contiguous()
-    inputs = (image(), keyframe_pose, k, [image(), image()], poses, [k, k], cost_volume_depths())
-    to = lambda x: [t.to(device) for t in x] if isinstance(x, list) else x.to(device)
-    return tuple(to(x) for x in inputs)
-
-
 def _implementations(batch: int, device: str = "cpu"):
-    sys.path.insert(0, str(HERE))
-    from official_baseline import baseline_cost_volume
-
     from monorec.cost_volume import compute_cost_volume
 
-    args = make_inputs(batch, device=device)
+    args = common.make_inputs(batch, device=device)
 
     def ours():
         cv = compute_cost_volume(*args)
@@ -90,20 +54,8 @@ def _sync(device: str) -> None:
 def _time_worker(batch: int, repeats: int, device: str) -> None:
     """Both implementations in one process, alternating, so machine load hits both alike."""
     torch.set_num_threads(THREADS)
-    impls = _implementations(batch, device)
-    wall = {name: [] for name in impls}
-    cpu = {name: [] for name in impls}
     with torch.inference_mode():
-        for name, fn in impls.items():  # warm-up, not timed
-            fn()
-        _sync(device)
-        for _ in range(repeats):
-            for name, fn in impls.items():
-                start_wall, start_cpu = time.perf_counter(), time.process_time()
-                fn()
-                _sync(device)
-                wall[name].append(time.perf_counter() - start_wall)
-                cpu[name].append(time.process_time() - start_cpu)
+        wall, cpu = common.alternating_times(_implementations(batch, device), repeats, lambda: _sync(device))
     print(json.dumps({"wall": wall, "cpu": cpu}))
 
 
@@ -166,8 +118,7 @@ def main() -> int:
         f"{'batch':>5} {'implementation':>15} {'median s':>9} {'min s':>7} {'CPU s':>7} {memory + ' MiB':>13} "
         f"{'+over inputs':>13} {'speed-up (median/min/CPU)':>26}"
     )
-    print(header)
-    print("-" * len(header))
+    common.print_head(header)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         for batch in args.batches:
@@ -201,7 +152,7 @@ def main() -> int:
                 f"{'':>5} outputs: max |diff| cost volume {cv_diff:.2e}, single-frame {sf_diff:.2e} "
                 f"({'equal' if equal else 'DIFFERENT'} within {TOLERANCE:g})"
             )
-    print("load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()), "(other processes share these cores)")
+    print(common.load_line())
     assert ok, "monorec and the official algorithm disagree"
     return 0
 

@@ -44,6 +44,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import common
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
@@ -63,21 +64,6 @@ SUITES = {
 TODAY = ("moving.far_frames=0", "match.track_frames=1")
 PIXEL_COLUMNS = ("iou", "precision", "recall")
 INSTANCE_COLUMNS = ("instance_recall", "parked_rejection")
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"0-3,10"`` -> [0, 1, 2, 3, 10]."""
-    seeds: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        seeds += list(range(int(lo), int(hi or lo) + 1))
-    return seeds
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """``"256x512"`` -> (256, 512)."""
-    h, _, w = text.partition("x")
-    return int(h), int(w)
 
 
 def dataset(data: Path, seed: int, frames: int, size: tuple[int, int]) -> Path:
@@ -189,8 +175,7 @@ def run_suite(args, seeds, overrides: list[str], label: str) -> dict:
     columns = [*PIXEL_COLUMNS, *(f"{k}@{m}" for m in limits for k in INSTANCE_COLUMNS)]
     print(f"\n{label}: config {args.config} {' '.join(overrides)}")
     print(f"{args.frames} frames at {args.size[0]}x{args.size[1]}; pass = issue 13's bar at >= {limits[0]} px")
-    print("| seed | " + " | ".join(columns) + " | pass |")
-    print("|---" * (len(columns) + 2) + "|")
+    common.print_markdown_head(["seed", *columns, "pass"])
     pooled = {m: Counts() for m in limits}
     rows, notes = {}, []
     for seed in seeds:
@@ -228,15 +213,15 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=CONFIG)
     p.add_argument("--suite", choices=("tuning", "test", "both"), default="both")
-    p.add_argument("--seeds", type=parse_seeds, default=None, help="instead of --suite, e.g. 0-7,10,13,14")
+    p.add_argument("--seeds", type=common.parse_seeds, default=None, help="instead of --suite, e.g. 0-7,10,13,14")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--today", action="store_true", help="also run with issue 13's keys at their defaults")
     p.add_argument("--before", action="append", default=[], metavar="KEY=VALUE", help="the baseline's overrides")
     p.add_argument("--frames", type=int, default=FRAMES)
-    p.add_argument("--size", type=parse_size, default=SIZE)
+    p.add_argument("--size", type=common.parse_size, default=SIZE)
     p.add_argument("--data", type=Path, default=Path(tempfile.gettempdir()) / "mask-rule-data")
     p.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "mask-rule-work")
-    p.add_argument("--min-pixels", type=parse_seeds, default=list(MIN_PIXELS), help="size limits, e.g. 20,256")
+    p.add_argument("--min-pixels", type=common.parse_seeds, default=list(MIN_PIXELS), help="size limits, e.g. 20,256")
     p.add_argument("--json", type=Path, default=None, help="write the figures per seed")
     p.add_argument("--explain", action="store_true", help="list the wrong instance-frames (first size limit)")
     args = p.parse_args()

@@ -12,19 +12,15 @@ depth-only forward took 4.2 s on this kind of machine (issue 3).
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
-import time
-from pathlib import Path
 
+import common
 import torch
+from common import THREADS
+from official_baseline import baseline_cost_volume
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from cost_volume import THREADS, make_inputs  # noqa: E402
-from official_baseline import baseline_cost_volume  # noqa: E402
-
-from monorec import MonoRecModel  # noqa: E402
+from monorec import MonoRecModel
 
 OFFICIAL_DEPTH_FORWARD_S = 4.2
 
@@ -34,7 +30,7 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     torch.set_num_threads(THREADS)
-    keyframe, keyframe_pose, k, frames, poses, intrinsics, _ = make_inputs(1)
+    keyframe, keyframe_pose, k, frames, poses, intrinsics, _ = common.make_inputs(1)
     sample = {
         "keyframe": keyframe,
         "keyframe_pose": keyframe_pose,
@@ -57,19 +53,11 @@ def main() -> int:
         "full (mode 0)": lambda: full_model(sample),
         "depth-only, official-algo. CV": with_baseline_cv,
     }
-    times = {name: [] for name in cases}
-    with torch.inference_mode():
-        for fn in cases.values():  # warm-up (oneDNN primitives), not timed
-            fn()
-        for _ in range(args.repeats):  # alternating, so machine load hits every case alike
-            for name, fn in cases.items():
-                start = time.perf_counter()
-                fn()
-                times[name].append(time.perf_counter() - start)
+    with torch.inference_mode():  # alternating after a warm-up (oneDNN primitives), so load hits every case alike
+        times, _ = common.alternating_times(cases, args.repeats)
     print(f"MonoRecModel forward, batch 1, 256x512, {THREADS} threads, {args.repeats} alternating runs after a warm-up")
     header = f"{'case':>31} {'median s':>9} {'min s':>7} {'official 4.2 s / (median, min)':>31}"
-    print(header)
-    print("-" * len(header))
+    common.print_head(header)
     for name, values in times.items():
         median, fastest = statistics.median(values), min(values)
         # The 4.2 s figure is the official depth-only forward; other rows get no ratio.
@@ -84,7 +72,7 @@ def main() -> int:
         f"same-run speed-up of the depth-only forward over the official-algorithm cost volume: "
         f"{statistics.median(base) / statistics.median(ours):.1f}x (median), {min(base) / min(ours):.1f}x (min)"
     )
-    print("load average:", " ".join(f"{x:.1f}" for x in os.getloadavg()), "(other processes share these cores)")
+    print(common.load_line())
     return 0
 
 

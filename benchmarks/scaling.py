@@ -20,20 +20,22 @@ export and exit included) with ``--workers 1`` and ``--workers 2`` on a
 ``--command-frames`` synthetic sequence (configs/classical.yaml), and prints
 beside the 2-vs-1 ratio the ceilings measured in the same run: two
 independent CPU-bound processes (throughput) and the real depth stage in two
-plain processes (per task). ``--baseline-code DIR`` (a checkout of older
-code) times that code's command in the same run, interleaved, for a
+plain processes (per task). ``--baseline-commit REV`` (checked out in a git
+worktree, benchmarks/common.py) or ``--baseline-code DIR`` (a checkout of
+older code) times that code's command in the same run, interleaved, for a
 before/after comparison; outputs of every run must be byte-identical.
 
 Pipelines are registered in ``PIPELINES``: ``build-masks`` (the real stages
 of ``datagen build-masks`` with configs/classical.yaml, the default) and
 ``toy`` (tests/workflows/toy_run.py, the five-stage toy with the shape of
-build-masks), both on a ``datagen synth`` sequence. Every configuration runs
+build-masks; its workers import it by name, so tests/workflows goes on
+``PYTHONPATH``), both on a ``datagen synth`` sequence. Every configuration runs
 its stages with ``workflow.threads`` (1) torch/OpenCV threads, so in-process
 and on a worker the same work is done the same way.
 
     python benchmarks/scaling.py --frames 20 80
-    python benchmarks/scaling.py --pipeline toy --frames 20 80
-    python benchmarks/scaling.py --sections command --command-frames 48 [--baseline-code /tmp/old-checkout]
+    PYTHONPATH=tests/workflows python benchmarks/scaling.py --pipeline toy --frames 20 80
+    python benchmarks/scaling.py --sections command --command-frames 48 [--baseline-commit REV | --baseline-code DIR]
 """
 
 from __future__ import annotations
@@ -49,15 +51,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
-REPO = Path(__file__).resolve().parents[1]
-TOY_DIR = REPO / "tests" / "workflows"
-for extra in (str(REPO), str(TOY_DIR), str(REPO / "benchmarks")):  # toy_run by name, here and in spawned workers
-    if extra not in sys.path:
-        sys.path.insert(1, extra)
+import command_timing
+import common
 
-import command_timing  # noqa: E402
+from workflows import ClusterOptions, RunContext, RunOptions, RunPlan, run_stages
 
-from workflows import ClusterOptions, RunContext, RunOptions, RunPlan, run_stages  # noqa: E402
+REPO = common.REPO
 
 SEQUENCE = "00"
 SEED = 7  # synthetic scene of the benchmark
@@ -97,8 +96,14 @@ def _synthetic_dataset(root: Path, frames: int, size: tuple[int, int]) -> Path:
 
 
 def toy_pipeline(root: Path, frames: int, size: tuple[int, int]) -> Pipeline:
-    from toy_data import TOY_RESOURCES, toy_config, write_toy_dataset
-    from toy_run import toy_specs
+    """tests/workflows/toy_run.py's stages, on a toy dataset (tests/workflows on PYTHONPATH)."""
+    try:
+        from toy_data import TOY_RESOURCES, toy_config, write_toy_dataset
+        from toy_run import toy_specs
+    except ModuleNotFoundError as e:
+        raise SystemExit(
+            f"--pipeline toy: {e.name} not found: run PYTHONPATH=tests/workflows python benchmarks/scaling.py ..."
+        ) from None
 
     dataset = root / f"toy-{frames}-{size[0]}x{size[1]}"
     if not (dataset / "done").is_file():
@@ -156,11 +161,11 @@ def peak_rss_mib() -> float:
     return float("nan")
 
 
-def _warm_up() -> None:
-    """Imports a worker needs (torch via monorec, the readers, both pipelines' stages), before timing."""
-    import toy_data  # noqa: F401
-    import toy_run  # noqa: F401
-
+def _warm_up(pipeline_name: str) -> None:
+    """Imports a worker needs (torch via monorec, the readers, the pipeline's stages), before timing."""
+    if pipeline_name == "toy":
+        import toy_data  # noqa: F401
+        import toy_run  # noqa: F401
     import datagen.masks.pipeline  # noqa: F401
     import datagen.readers  # noqa: F401
     import datagen.stages.depth_classical  # noqa: F401
@@ -201,12 +206,14 @@ def _in_process_child(
 ) -> tuple[float, float]:
     """Runs in a fresh process: (seconds, peak MiB)."""
     pipeline = PIPELINES[pipeline_name](Path(root), longest, size)
-    _warm_up()
+    _warm_up(pipeline_name)
     seconds = _run(pipeline, Path(out), frames, ClusterOptions(workers=0))
     return seconds, peak_rss_mib()
 
 
-def _on_cluster(pipeline: Pipeline, out: Path, frames: int, workers: int) -> tuple[float, list[float], float]:
+def _on_cluster(
+    pipeline_name: str, pipeline: Pipeline, out: Path, frames: int, workers: int
+) -> tuple[float, list[float], float]:
     """(seconds, peak MiB per worker, cluster start seconds) on a fresh LocalCluster."""
     from distributed import Client
 
@@ -217,7 +224,7 @@ def _on_cluster(pipeline: Pipeline, out: Path, frames: int, workers: int) -> tup
     try:
         with Client(cluster, set_as_default=False) as client:
             client.wait_for_workers(workers)
-            client.run(_warm_up)
+            client.run(_warm_up, pipeline_name)
             startup = time.perf_counter() - start
             seconds = _run(pipeline, out, frames, ClusterOptions(scheduler=cluster.scheduler_address))
             peaks = sorted(client.run(peak_rss_mib).values())
@@ -257,7 +264,7 @@ def measure(
             expected = _outputs(ref_out)
             for workers in (1, 2):
                 out = root / f"out-{frames}-{workers}w"
-                seconds, peaks, startup = _on_cluster(pipeline, out, frames, workers)
+                seconds, peaks, startup = _on_cluster(pipeline_name, pipeline, out, frames, workers)
                 if _outputs(out) != expected:
                     raise RuntimeError(f"{workers}-worker outputs differ from the in-process run ({frames} frames)")
                 _keep_best(
@@ -360,16 +367,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--repeats", type=int, default=DEFAULT_REPEATS, help="best of N runs per configuration")
     p.add_argument("--sections", nargs="+", choices=("stages", "command"), default=["stages", "command"])
     p.add_argument("--command-frames", type=int, default=COMMAND_FRAMES, help="frames of the whole-command runs")
-    p.add_argument("--baseline-code", type=Path, default=None, help="a checkout of older code to time beside this one")
+    common.add_baseline_options(p)
     p.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = p.parse_args(argv)
-    size = tuple(int(v) for v in args.size.lower().split("x"))
+    common.warn_if_other_code()
+    size = common.parse_size(args.size)
     args.root.mkdir(parents=True, exist_ok=True)
     figures: dict = {}
     if "command" in args.sections:
         codes = {"new": REPO}
-        if args.baseline_code is not None:
-            codes = {"old": args.baseline_code.resolve(), **codes}
+        baseline = common.baseline_code(args)
+        if baseline is not None:
+            codes = {"old": baseline, **codes}
         load_before = command_timing.load_average() or float("nan")
         best, ceiling, alone, ratio = measure_command(args.root, args.command_frames, size, args.repeats, codes)
         load = (load_before, command_timing.load_average() or float("nan"))

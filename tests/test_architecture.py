@@ -219,3 +219,100 @@ def test_cited_files_exist(folder):
             f"{path.relative_to(ROOT)}: {m}" for m in CITED.findall(text) if not (ROOT / m.rstrip(".")).exists()
         ]
     assert not missing
+
+
+# ---------------------------------------------------------------- benchmarks/ (issue 20, item 7)
+
+BENCHMARKS = ROOT / "benchmarks"
+OFFICIAL_BASELINE = "official_baseline"  # the official algorithm re-implemented: the reference, not product code
+PATH_EDITORS = {"addsitedir"}  # site.addsitedir puts a folder on sys.path too
+
+
+def _is_sys_path(node: ast.AST) -> bool:
+    return (
+        isinstance(node, ast.Attribute)
+        and node.attr == "path"
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "sys"
+    )
+
+
+def _sys_path_edits(source: str) -> list[int]:
+    """Lines that change ``sys.path``: assignments to it or its items, its methods called, ``from sys import path``."""
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        targets = []
+        if isinstance(node, (ast.Assign, ast.Delete)):
+            targets = node.targets
+        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+            targets = [node.target]
+        if any(_is_sys_path(t) or (isinstance(t, ast.Subscript) and _is_sys_path(t.value)) for t in targets):
+            lines.append(node.lineno)
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            if _is_sys_path(node.func.value) or node.func.attr in PATH_EDITORS:
+                lines.append(node.lineno)
+        elif isinstance(node, ast.ImportFrom) and node.module == "sys" and any(a.name == "path" for a in node.names):
+            lines.append(node.lineno)
+    return lines
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        "import sys\nsys.path.insert(0, 'x')",
+        "import sys\nsys.path.append('x')",
+        "import sys\nsys.path.extend(['x'])",
+        "import sys\nsys.path = ['x']",
+        "import sys\nsys.path[:0] = ['x']",
+        "import sys\nsys.path += ['x']",
+        "import site\nsite.addsitedir('x')",
+        "from sys import path\npath.insert(0, 'x')",
+    ],
+)
+def test_the_sys_path_check_finds_an_edit(source):
+    assert _sys_path_edits(source)
+
+
+def test_the_sys_path_check_passes_reading_it():
+    assert not _sys_path_edits("import sys\nprint(sys.path[0], 'x' in sys.path, list(sys.path))")
+
+
+def test_no_benchmark_edits_sys_path():
+    # Scripts run as `python benchmarks/<script>.py`: benchmarks/ is then first on sys.path, so shared helpers
+    # (benchmarks/common.py) import by name.
+    edits = {
+        str(path.relative_to(ROOT)): lines
+        for path in sorted(BENCHMARKS.rglob("*.py"))
+        if (lines := _sys_path_edits(path.read_text()))
+    }
+    assert not edits
+
+
+def _imported_names(tree: ast.AST) -> set[str]:
+    """Modules imported (``import``, ``from ... import``, ``importlib.import_module("...")``) and names from them."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            names |= {node.module or ""} | {a.name for a in node.names}
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "import_module":
+            names |= {a.value for a in node.args if isinstance(a, ast.Constant) and isinstance(a.value, str)}
+    return names
+
+
+def test_no_benchmark_keeps_a_copy_of_older_product_code():
+    # Older implementations are timed from a git worktree of their commit (benchmarks/common.py,
+    # --baseline-commit / --baseline-code), not from a copy kept under benchmarks/.
+    assert not (BENCHMARKS / "depth_classical_baseline.py").exists()
+    copies = sorted(p.name for p in BENCHMARKS.rglob("*_baseline.py") if p.stem != OFFICIAL_BASELINE)
+    assert not copies
+    imported = {
+        str(path.relative_to(ROOT)): sorted(
+            n
+            for n in _imported_names(ast.parse(path.read_text()))
+            if n.rpartition(".")[2].endswith("_baseline") and n.rpartition(".")[2] != OFFICIAL_BASELINE
+        )
+        for path in sorted(BENCHMARKS.rglob("*.py"))
+    }
+    assert not {file: names for file, names in imported.items() if names}
