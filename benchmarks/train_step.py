@@ -14,11 +14,11 @@ import argparse
 import statistics
 import time
 
+import common
 import torch
 
-from datagen.config import load_pipeline_config
 from monorec.train import build_model
-from monorec.training.config import TRAIN_STAGES, TrainConfig
+from monorec.training.config import TRAIN_STAGES, load_train_config
 from monorec.training.schedule import build_optimizer
 from monorec.training.stages import STAGES
 
@@ -63,7 +63,7 @@ def random_batch(batch: int, height: int, width: int, device: torch.device) -> t
 
 
 def time_stage(stage: str, sample: dict, target: torch.Tensor, steps: int, device: torch.device) -> list[float]:
-    cfg = load_pipeline_config(
+    cfg = load_train_config(
         None,
         [
             f"stage={stage}",
@@ -71,7 +71,6 @@ def time_stage(stage: str, sample: dict, target: torch.Tensor, steps: int, devic
             *(["model.freeze=[depth]"] if stage.startswith("mask") else []),
             *(["model.freeze=[mask]"] if stage == "depth_refinement" else []),
         ],
-        schema=TrainConfig,
     )
     spec = STAGES[stage]
     model = build_model(cfg).to(device).train()
@@ -103,7 +102,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    height, width = (int(v) for v in args.size.split("x"))
+    height, width = common.parse_size(args.size)
     device = torch.device(args.device)
     sample, target = random_batch(args.batch, height, width, device)
     name = torch.cuda.get_device_name() if device.type == "cuda" else f"CPU, {torch.get_num_threads()} threads"
