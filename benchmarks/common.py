@@ -240,12 +240,15 @@ class BaselineProcess:
         self._proc.stdin.write(json.dumps([function, list(args)]) + "\n")
         self._proc.stdin.flush()
         for line in self._proc.stdout:
-            _, mark, reply = line.partition(_REPLY)
-            if mark:
-                answer = json.loads(reply)
-                if "error" in answer:
-                    raise RuntimeError(f"{function} with the code of {self.code} failed:\n{answer['error']}")
-                return answer["result"]
+            before, mark, reply = line.partition(_REPLY)
+            if not mark:
+                sys.stderr.write(line)  # printed by the code below Python's sys.stdout
+                continue
+            sys.stderr.write(before)
+            answer = json.loads(reply)
+            if "error" in answer:
+                raise RuntimeError(f"{function} with the code of {self.code} failed:\n{answer['error']}")
+            return answer["result"]
         raise RuntimeError(f"the baseline process ended (exit {self._proc.wait()}) during {function}")
 
     def close(self) -> None:
