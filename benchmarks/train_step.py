@@ -17,8 +17,8 @@ import time
 import common
 import torch
 
-from monorec.train import build_model
 from monorec.training.config import TRAIN_STAGES, load_train_config
+from monorec.training.run import build_model
 from monorec.training.schedule import build_optimizer
 from monorec.training.stages import STAGES
 
