@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 from helpers.fakes import write_kitti
+from helpers.shared_data import KITTI_EXAMPLE, REFERENCE
 
 import base.progress
-
-# The shared data lives beside the checkout; MONOREC_SHARED points elsewhere.
-SHARED = Path(os.environ.get("MONOREC_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-KITTI_EXAMPLE = SHARED / "data" / "kitti_example"
-REFERENCE = SHARED / "reference"
 
 
 @pytest.fixture

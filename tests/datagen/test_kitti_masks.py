@@ -14,8 +14,8 @@ import json
 import numpy as np
 import pytest
 import torch
-from conftest import KITTI_EXAMPLE, REFERENCE
 from helpers.mask_cli import CONFIG
+from helpers.shared_data import KITTI_EXAMPLE, REFERENCE
 
 from datagen.cli import main
 from datagen.config import load_pipeline_config

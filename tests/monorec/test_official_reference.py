@@ -7,18 +7,14 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from helpers.shared_data import REFERENCE
 
 from monorec import MonoRecModel, compute_cost_volume, cost_volume_depths, ssim_error
 
-# As tests/conftest.py: the shared folder beside the checkout, or MONOREC_SHARED.
-SHARED = Path(os.environ.get("MONOREC_SHARED", Path(__file__).resolve().parents[3] / "shared"))
-REFERENCE = SHARED / "reference"
 STEREO_BASELINE = 0.5379045
 # image_features_i tolerance relative to the tensor's max abs: the README's 2e-6, but 5e-6 for the deepest
 # level. NOTE: on an AVX2-only CPU (AMD EPYC, 2026-12-23) our float32 encoder differs from the same

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import KITTI_EXAMPLE
 from helpers.cloud_checks import read_points, reproject
 from helpers.mask_cli import CONFIG
+from helpers.shared_data import KITTI_EXAMPLE
 from PIL import Image
 
 from datagen.cli import main
