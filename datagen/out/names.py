@@ -14,13 +14,16 @@ OUT/report.html                                  the run report page            
 OUT/pointcloud.json                              what the last datagen pointcloud wrote      datagen.out.cloud_record
 OUT/evaluation.json                              the figures of datagen report --gt          datagen.out.evaluation_file
 OUT/.lock                                        held by the command writing into OUT        datagen.out.lock
+OUT/.work/                                       the stage cache (unless workflow.work_dir is set)
 ```
 
 The first two are exactly what the official MonoRec loader
 (``return_mvobj_mask``, ``use_index_mask=("index_mask",)``) and its
 ``preprocess_kitti_mvobj_index_mask.py`` read; docs/mask-layout.md says how.
-Beside them the engine keeps its stage cache in ``OUT/.work`` unless
-``workflow.work_dir`` puts it elsewhere (:data:`workflows.DEFAULT_WORK_DIR`).
+``.lock`` and ``.work`` are the engine's names (its folder lock,
+:func:`workflows.folder_lock`, and its default stage cache): ``.lock`` is
+spelled here too so that OUT's layout is in one place
+(tests/datagen/out/test_lock.py checks that the two agree).
 
 This module is the only place these names are spelled (tests/test_architecture.py
 checks); everything else asks it for a path.
@@ -45,7 +48,7 @@ RUN_CONFIG_NAME = "run-config.yaml"
 REPORT_PAGE_NAME = "report.html"
 CLOUD_RECORD_NAME = "pointcloud.json"
 EVALUATION_NAME = "evaluation.json"
-LOCK_NAME = ".lock"
+LOCK_NAME = ".lock"  # workflows.folder_lock's file name
 
 PathLike = Union[str, Path]
 
