@@ -40,9 +40,13 @@ class ConfigError(ValueError):
     """A configuration value was rejected; the message names key and source."""
 
 
-def setting(default: Any, doc: str = "", **bounds: float) -> Any:
-    """A scalar field of a config schema: its default, a doc string and optional bounds."""
-    metadata = {"doc": doc, **bounds}
+def setting(default: Any, doc: str = "", *, hashed: bool = True, **bounds: float) -> Any:
+    """A scalar field of a config schema: its default, a doc string and optional bounds.
+
+    ``hashed=False`` leaves the key out of :func:`config_hash`: for a switch
+    that changes how a run gets its inputs, never its results (``runtime.offline``).
+    """
+    metadata = {"doc": doc, **bounds} if hashed else {"doc": doc, "hashed": False, **bounds}
     if isinstance(default, dict):
         return field(default_factory=lambda: dict(default), metadata=metadata)
     return field(default=default, metadata=metadata)
@@ -291,9 +295,21 @@ def to_plain(obj: Any) -> Any:
     return obj
 
 
+def _hashed_plain(obj: Any) -> Any:
+    """:func:`to_plain` without the keys made with ``setting(..., hashed=False)``."""
+    if dataclasses.is_dataclass(obj):
+        fields = [f for f in dataclasses.fields(obj) if f.metadata.get("hashed", True)]
+        return {f.name: _hashed_plain(getattr(obj, f.name)) for f in fields}
+    if isinstance(obj, (tuple, list)):
+        return [_hashed_plain(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: _hashed_plain(v) for k, v in obj.items()}
+    return obj
+
+
 def config_hash(*sections: Any) -> str:
-    """A short, stable hash of config sections (for cache keys)."""
-    text = json.dumps([to_plain(s) for s in sections], sort_keys=True, default=str)
+    """A short, stable hash of config sections (for cache keys); ``hashed=False`` keys do not count."""
+    text = json.dumps([_hashed_plain(s) for s in sections], sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -41,6 +41,14 @@ _EXPORTS = {
     "sample_checksum": "monorec.shard_format",
     "shard_format": "monorec.shard_format",
     "ssim_error": "monorec.ssim",
+    "MASKRCNN_COCO": "monorec.weights",
+    "VGG16_IMAGENET": "monorec.weights",
+    "WeightsError": "monorec.weights",
+    "WeightsSpec": "monorec.weights",
+    "hub_checkpoint_dir": "monorec.weights",
+    "load_into": "monorec.weights",
+    "load_state_dict": "monorec.weights",
+    "resolve_weights": "monorec.weights",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,4 +1,4 @@
-"""The model library's own config sections: the cost volume and the runtime (device, seed).
+"""The model library's own config sections: the cost volume and the runtime (device, seed, offline).
 
 The loader is :mod:`base.config`; training's sections are in
 :mod:`monorec.training.config`, the pipeline's in ``datagen.config``.
@@ -31,7 +31,13 @@ class CostVolumeConfig:
 
 @dataclass(frozen=True)
 class RuntimeConfig:
-    """Device and random seed of a run."""
+    """Device, random seed and downloads of a run."""
 
     device: Literal["auto", "cpu", "cuda"] = setting("auto", "auto = cuda when available")
     seed: int = setting(0, "seed for anything random", ge=0)
+    offline: bool = setting(
+        False,
+        "never download pretrained weights: a file missing from torch's hub cache stops the command before any "
+        "work (exit 2); --offline or MONOREC_OFFLINE=1 set it too; not part of the config hash",
+        hashed=False,
+    )

@@ -1,4 +1,4 @@
-"""ResNet-18 image encoder of MonoRec (torchvision backbone, five feature maps)."""
+"""ResNet-18 image encoder of MonoRec (torchvision backbone, five feature maps; ImageNet weights on request)."""
 
 from __future__ import annotations
 
@@ -8,30 +8,17 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from monorec.weights import RESNET18_IMAGENET, hub_checkpoint_dir, load_into, load_state_dict, resolve_weights
+
+# torchvision's name of the ImageNet weights (ResNet18_Weights.IMAGENET1K_V1), as torch's hub cache holds them.
 IMAGENET_RESNET18_FILE = "resnet18-f37072fd.pth"
 # ImageNet normalisation as the official encoder applies it (one mean/std for all channels).
 INPUT_MEAN, INPUT_STD = 0.45, 0.225
 
 
 def imagenet_resnet18_path() -> Path:
-    """Where torchvision caches the ImageNet ResNet-18 weights (never downloaded here)."""
-    return Path(torch.hub.get_dir()) / "checkpoints" / IMAGENET_RESNET18_FILE
-
-
-def load_imagenet_resnet18(path: str | os.PathLike | None = None) -> dict[str, torch.Tensor]:
-    """Read the ImageNet ResNet-18 state dict from torch's cache or ``path``.
-
-    Raises:
-        FileNotFoundError: naming the file and where to put it.
-    """
-    path = Path(path) if path is not None else imagenet_resnet18_path()
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"ImageNet ResNet-18 weights not found at {path}. Nothing is downloaded: copy torchvision's "
-            f"{IMAGENET_RESNET18_FILE} to {imagenet_resnet18_path()} (torch.hub cache) or pass its path, "
-            "or use pretrained=False (a MonoRec checkpoint contains the encoder weights anyway)."
-        )
-    return torch.load(path, map_location="cpu", weights_only=True)
+    """Where torch's hub cache keeps the ImageNet ResNet-18 weights (the file may not exist yet)."""
+    return hub_checkpoint_dir() / IMAGENET_RESNET18_FILE
 
 
 class ResnetEncoder(nn.Module):
@@ -42,8 +29,13 @@ class ResnetEncoder(nn.Module):
 
     Args:
         pretrained: False (default): random initialisation, as a checkpoint
-            supplies the weights. True: ImageNet weights from torch's hub cache.
-            A path: ImageNet weights from that file.
+            supplies the weights; nothing is read or fetched. True: torchvision's
+            ImageNet weights from torch's hub cache, downloaded there when missing
+            (``MONOREC_OFFLINE=1``: never; :mod:`monorec.weights`). A path: ImageNet
+            weights from that file.
+
+    Raises:
+        WeightsError: the weights are missing (offline), cannot be fetched, or do not fit.
     """
 
     num_ch_enc = (64, 64, 128, 256, 512)
@@ -54,7 +46,8 @@ class ResnetEncoder(nn.Module):
 
         self.encoder = resnet18(weights=None)
         if pretrained is not False:
-            self.encoder.load_state_dict(load_imagenet_resnet18(None if pretrained is True else pretrained))
+            path = resolve_weights(RESNET18_IMAGENET, None if pretrained is True else pretrained)
+            load_into(self.encoder, load_state_dict(path, RESNET18_IMAGENET), RESNET18_IMAGENET, path)
 
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
         """Encode images.

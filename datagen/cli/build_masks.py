@@ -77,6 +77,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--device", choices=DEVICES, default=None, help="where models run (default: the config's runtime.device)"
     )
     p.add_argument(
+        "--offline",
+        action="store_true",
+        help="never download pretrained weights (runtime.offline): one missing from torch's hub cache is exit 2",
+    )
+    p.add_argument(
         "--verify",
         action="store_true",
         help="compare the SHA-256 of every file in OUT with OUT/record.json, not only sizes (rewrites what differs)",
@@ -116,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
     """
     for name in args.sequences:
         check_sequence_name(name)  # before anything is read or created (DatasetError: exit code 2)
+    if args.offline:
+        args.overrides = [*args.overrides, "runtime.offline=true"]
     cfg = config_from_args(args)
     device = resolve_device(args.device or cfg.runtime.device)
     readers = open_sequences(args.dataset, args.sequences, cfg.data)

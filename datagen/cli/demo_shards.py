@@ -23,8 +23,8 @@ def masks_if_complete(dataset: Path, sequence: str, cfg: PipelineConfig, masks: 
     return masks
 
 
-def run_step(step: int, dataset: Path, out: Path, cfg: PipelineConfig, sequence: str, masks: Path) -> None:
-    """Print one demo block: shards under ``out/shards``, their verification, one batch's shapes."""
+def run_step(step: int, dataset: Path, out: Path, cfg: PipelineConfig, sequence: str, masks: Path) -> Path:
+    """Print one demo block: shards under ``out/shards``, their verification, one batch's shapes; returns the folder."""
     import torch
     from torch.utils.data import DataLoader
 
@@ -46,3 +46,4 @@ def run_step(step: int, dataset: Path, out: Path, cfg: PipelineConfig, sequence:
         f"    batch: {shapes}; {len(sample['frames'])} frames; target {tuple(target.shape)}, "
         f"{float((target > 0).float().mean()):.1%} pixels with depth"
     )
+    return summary.out

@@ -5,7 +5,8 @@
 * ``instances.backend: files``: an instance PNG for every frame the run
   reads (processed frames, their temporal frames and match neighbours);
 * pretrained weights for ``maskrcnn`` and ``vgg16`` (unless their
-  ``random_weights`` test option is on);
+  ``random_weights`` test option is on): found in torch's hub cache, else
+  downloaded there now, or refused with ``runtime.offline``;
 * ``depth.backend: monorec``: the checkpoint exists, loads safely and uses
   the config's cost-volume settings.
 
@@ -61,12 +62,12 @@ def check_models(config: PipelineConfig) -> list[str]:
         if config.instances.maskrcnn.random_weights:
             warnings.append(RANDOM_WEIGHTS_WARNING.format(what="Mask R-CNN", key="instances.maskrcnn.random_weights"))
         else:
-            resolve_weights(MASKRCNN_COCO, config.instances.maskrcnn.weights)
+            resolve_weights(MASKRCNN_COCO, config.instances.maskrcnn.weights, offline=config.runtime.offline)
     if config.perceptual.backend == "vgg16":
         if config.perceptual.vgg16.random_weights:
             warnings.append(RANDOM_WEIGHTS_WARNING.format(what="VGG-16", key="perceptual.vgg16.random_weights"))
         else:
-            resolve_weights(VGG16_IMAGENET, config.perceptual.vgg16.weights)
+            resolve_weights(VGG16_IMAGENET, config.perceptual.vgg16.weights, offline=config.runtime.offline)
     if config.depth.backend == "monorec":
         from datagen.stages.depth_monorec import check_depth_model, load_depth_model
 

@@ -30,6 +30,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="override one config value (repeatable), e.g. --set trainer.max_steps=10",
     )
     p.add_argument(
+        "--offline",
+        action="store_true",
+        help="never download the ImageNet ResNet-18 (runtime.offline): missing from torch's hub cache, exit 2",
+    )
+    p.add_argument(
         "--no-verify",
         action="store_true",
         help="skip the start-up check that every shard has the size its manifest records",
@@ -40,9 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``monorec train``: train the configured stage and print where its checkpoints and logs are; returns 0."""
     from monorec.training.config import load_train_config
+    from monorec.training.pretrained import encoder_weights
     from monorec.training.run import train
 
-    cfg = load_train_config(args.config, args.overrides)
+    cfg = load_train_config(args.config, [*args.overrides, *(["runtime.offline=true"] if args.offline else [])])
+    encoder = encoder_weights(cfg)  # before anything is written: missing offline = exit 2; a download happens now
     result = train(
         cfg,
         args.out,
@@ -56,4 +63,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"best          {result.best if result.best else 'none (no monitored value yet)'}")
     print(f"last          {result.last if result.last else 'none written'}")
     print(f"logs          {Path(args.out) / 'metrics.csv'}, {Path(args.out) / 'steps.csv'}")
+    if encoder is False:  # repeated after the run: the start-up warning may have scrolled away
+        print("WARNING       random encoder (model.pretrained_resnet: none): the paper used ImageNet weights")
     return 0

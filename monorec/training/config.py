@@ -14,6 +14,14 @@ from monorec.config import RuntimeConfig
 # The four training stages of the paper (section 3.4), in the order they run.
 TRAIN_STAGES = ("depth_bootstrap", "mask_bootstrap", "mask_refinement", "depth_refinement")
 TrainStage = Literal["depth_bootstrap", "mask_bootstrap", "mask_refinement", "depth_refinement"]
+# model.pretrained_resnet values beside a file path (monorec/training/pretrained.py reads them).
+IMAGENET = "imagenet"  # torchvision's ImageNet ResNet-18 (the paper's): torch's hub cache, fetched when missing
+RANDOM_ENCODER = "none"  # a random encoder on purpose (a warning says so)
+DEPRECATED_HUB = "hub"  # the old name of imagenet: accepted with a deprecation note
+NULL_ENCODER_REFUSED = (
+    f"null is no longer accepted (it meant a random encoder): write {IMAGENET} (torchvision's ImageNet "
+    f"weights, the paper's and the default) or {RANDOM_ENCODER} (a random encoder on purpose), or give a file"
+)
 MONITORED = Literal["loss", "abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3", "precision", "recall", "iou"]
 
 
@@ -36,9 +44,10 @@ class TrainModelConfig:
     )
     freeze_resnet: bool = setting(True, "keep the ResNet-18 feature extractor fixed (official default)")
     pretrained_resnet: Optional[str] = setting(
-        None,
-        "ImageNet ResNet-18 weights: null = random (never downloaded), 'hub' = torch's hub cache, "
-        "else a file (the paper used ImageNet weights)",
+        IMAGENET,
+        "encoder weights: imagenet = torchvision's ImageNet ResNet-18 (the paper's), from torch's hub cache, "
+        "downloaded there when missing (not with runtime.offline); none = random on purpose (a warning); "
+        "else a file. The old hub reads as imagenet (deprecated); the old null is refused",
     )
 
     def check(self) -> list[tuple[str, str]]:
@@ -46,6 +55,9 @@ class TrainModelConfig:
         near, far = self.inv_depth_min_max
         if not (near > far > 0):
             return [("inv_depth_min_max", f"needs near > far > 0 (inverse depths), got {list(self.inv_depth_min_max)}")]
+        if self.pretrained_resnet is None:
+            # null was the old default, a silently random encoder: make the choice explicit.
+            return [("pretrained_resnet", NULL_ENCODER_REFUSED)]
         return []
 
 

@@ -38,12 +38,12 @@ from monorec.training.checkpointing import CheckpointError
 from monorec.training.config import TrainConfig
 from monorec.training.logs import RunLogs
 from monorec.training.loop import Trainer, TrainResult, TrainState
+from monorec.training.pretrained import encoder_weights
 from monorec.training.schedule import build_optimizer, build_scheduler
 from monorec.training.stages import STAGES, TrainingStage
 
 PathLike = Union[str, Path]
 CONFIG_NAME = "config.yaml"
-HUB_WEIGHTS = "hub"  # model.pretrained_resnet value meaning torch's hub cache
 
 
 class TrainError(ValueError):
@@ -66,17 +66,23 @@ def seed_everything(seed: int) -> None:
     random.seed(seed)
 
 
-def build_model(cfg: TrainConfig) -> MonoRecModel:
-    """The stage's MonoRecModel with its modules frozen (weights random or ImageNet ResNet)."""
+def build_model(cfg: TrainConfig, log: Optional[Callable[[str], None]] = None) -> MonoRecModel:
+    """The stage's MonoRecModel with its modules frozen, its encoder from ``model.pretrained_resnet``.
+
+    Args:
+        cfg: the run's configuration.
+        log: where the random-encoder warning (``none``) goes; None = nowhere.
+
+    Raises:
+        WeightsError: the ImageNet ResNet-18 is missing offline or cannot be fetched (:mod:`monorec.weights`).
+    """
     spec = STAGES[cfg.stage]
     m = cfg.model
     args = checkpointing.arch_args(cfg)
     # Freezing a module the mode does not build (the MaskModule in Mode.DEPTH) means nothing.
     present = {"depth": spec.mode != Mode.MASK, "mask": spec.mode in (Mode.FULL, Mode.MASK)}
     args["freeze_module"] = [checkpointing.OFFICIAL_MODULE[n] for n in m.freeze if present[n]]
-    weights = m.pretrained_resnet
-    pretrained = False if weights is None else (True if weights == HUB_WEIGHTS else weights)
-    return MonoRecModel(**args, pretrained_resnet=pretrained)
+    return MonoRecModel(**args, pretrained_resnet=encoder_weights(cfg, log))
 
 
 def _has_masks(path: PathLike) -> bool:
@@ -267,7 +273,7 @@ def _initial_model(
         device: where the model goes.
         log: where the one-line message goes.
     """
-    model = build_model(cfg)
+    model = build_model(cfg, log)
     if init is not None:
         loaded = checkpointing.load_init(model, Path(init), spec.requires_init)
         log(f"started from {init} ({', '.join(loaded) or 'nothing'} loaded)")

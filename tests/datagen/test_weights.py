@@ -7,10 +7,9 @@ import torch
 from torchvision.models import VGG16_Weights
 from torchvision.models.detection import MaskRCNN_ResNet50_FPN_Weights
 
-from base.cli import EXIT_BAD_INPUT, run_guarded
+from base.cli import EXIT_BAD_INPUT, CommandError, run_guarded
 from datagen.cli.common import BAD_INPUT
 from datagen.config import load_pipeline_config
-from datagen.errors import DatasetError
 from datagen.weights import (
     MASKRCNN_COCO,
     VGG16_IMAGENET,
@@ -49,7 +48,7 @@ def test_missing_cache_file_message(hub):
     assert "instances.maskrcnn.weights" in msg
     assert MaskRCNN_ResNet50_FPN_Weights.COCO_V1.url in msg
     assert "Nothing is downloaded" in msg
-    assert isinstance(info.value, DatasetError)  # the CLI maps it to exit code 2
+    assert isinstance(info.value, CommandError)  # both CLIs map it to exit code 2
     assert info.value.expected == hub / MASKRCNN_COCO.file_name
 
 

@@ -1,4 +1,4 @@
-"""ResNet-18 encoder: feature shapes, input normalisation, ImageNet weight loading without downloads."""
+"""ResNet-18 encoder: feature shapes, input normalisation, ImageNet weight loading (offline here)."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from monorec.resnet_encoder import IMAGENET_RESNET18_FILE, ResnetEncoder, imagenet_resnet18_path
+from monorec.weights import RESNET18_IMAGENET, WeightsError
 
 
 def test_feature_shapes_and_official_parameter_names():
@@ -34,10 +35,10 @@ def test_input_normalisation_is_the_official_one():
 
 def test_missing_imagenet_weights_name_the_file_and_place(tmp_path, monkeypatch):
     monkeypatch.setattr(torch.hub, "get_dir", lambda: str(tmp_path / "hub"))
-    with pytest.raises(FileNotFoundError) as error:
+    with pytest.raises(WeightsError) as error:  # offline (tests/conftest.py): nothing is fetched
         ResnetEncoder(pretrained=True)
     assert IMAGENET_RESNET18_FILE in str(error.value) and str(tmp_path / "hub" / "checkpoints") in str(error.value)
-    with pytest.raises(FileNotFoundError, match="nothing.pth"):
+    with pytest.raises(WeightsError, match="nothing.pth"):
         ResnetEncoder(pretrained=tmp_path / "nothing.pth")
 
 
@@ -50,3 +51,24 @@ def test_imagenet_weights_load_from_cache_or_path(tmp_path, monkeypatch):
     for pretrained in (True, imagenet_resnet18_path()):
         loaded = ResnetEncoder(pretrained=pretrained).encoder.state_dict()
         assert all(torch.equal(loaded[k], v) for k, v in source.items())
+
+
+def test_file_name_is_torchvisions():
+    assert RESNET18_IMAGENET.file_name == IMAGENET_RESNET18_FILE
+    assert RESNET18_IMAGENET.url == "https://download.pytorch.org/models/" + IMAGENET_RESNET18_FILE
+
+
+def test_default_encoder_reads_no_weights(tmp_path, monkeypatch):
+    # MonoRecModel() and checkpoint loaders build ResnetEncoder() with pretrained=False: no file, no download.
+    monkeypatch.setattr(torch.hub, "get_dir", lambda: str(tmp_path / "hub"))
+    monkeypatch.delenv("MONOREC_OFFLINE")
+    monkeypatch.setattr(torch.hub, "download_url_to_file", lambda *a, **k: pytest.fail("downloaded"))
+    ResnetEncoder()
+    assert not (tmp_path / "hub").exists()
+
+
+def test_weights_of_another_model_are_refused(tmp_path):
+    path = tmp_path / "other.pth"
+    torch.save(torch.nn.Linear(2, 3).state_dict(), path)
+    with pytest.raises(WeightsError, match="does not hold ImageNet ResNet-18 weights"):
+        ResnetEncoder(pretrained=path)
