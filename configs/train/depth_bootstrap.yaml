@@ -2,8 +2,9 @@
 # (paper section 3.4, eq. 5; official configs/train/monorec/monorec_depth.json).
 # Shards without masks are enough: `datagen build-shards --no-masks`.
 stage: depth_bootstrap
-init_from: null                  # fresh DepthModule (ResNet-18: model.pretrained_resnet)
+init_from: null                  # fresh DepthModule; the ResNet-18 from model.pretrained_resnet
 model:
+  pretrained_resnet: imagenet    # torchvision's ImageNet ResNet-18 (the paper's; torch's hub cache, fetched once)
   augmentation: depth            # random flips of keyframe and cost volume
   freeze: []                     # the ResNet stays frozen (model.freeze_resnet)
 data:

@@ -4,6 +4,7 @@
 stage: depth_refinement
 init_from: runs/mask_refinement/model_best.pth   # DepthModule + refined MaskModule
 model:
+  pretrained_resnet: imagenet    # torchvision's ImageNet ResNet-18 (the paper's; torch's hub cache, fetched once)
   augmentation: depth
   freeze: [mask]
 data:

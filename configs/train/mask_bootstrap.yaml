@@ -5,6 +5,7 @@
 stage: mask_bootstrap
 init_from: runs/depth_bootstrap/model_best.pth   # its DepthModule rides along, frozen
 model:
+  pretrained_resnet: imagenet    # torchvision's ImageNet ResNet-18 (the paper's; torch's hub cache, fetched once)
   augmentation: mask             # random resized crops (area 0.8-1, aspect 1.9-2.1) and flips
   freeze: [depth]
 data:

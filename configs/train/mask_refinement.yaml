@@ -4,6 +4,7 @@
 stage: mask_refinement
 init_from: runs/mask_bootstrap/model_best.pth    # DepthModule + MaskModule
 model:
+  pretrained_resnet: imagenet    # torchvision's ImageNet ResNet-18 (the paper's; torch's hub cache, fetched once)
   augmentation: depth            # flips, undone on mask and depths
   freeze: [depth]
 data:

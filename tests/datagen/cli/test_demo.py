@@ -1,6 +1,13 @@
 """`datagen demo`: synth, check, build-masks, evaluate and shards on a fresh (small) sequence."""
 
+import shlex
+from pathlib import Path
+
+import pytest
+import torch
+
 from datagen.cli import main
+from monorec.cli import main as monorec
 
 SMALL = ["--set", "demo.frames=5", "--set", "demo.size=[64,128]", "--set", "data.target_size=[64,128]"]
 
@@ -20,3 +27,24 @@ def test_demo_runs_every_step_and_says_where_outputs_are(tmp_path, capsys):
     # A second demo with another seed renders a new scene into the same folder: nothing stale is reused.
     assert main(["demo", "--out", str(out), *SMALL, "--set", "demo.seed=1"]) == 0
     assert "0 to compute" not in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_demo_ends_with_a_train_command_that_trains_on_its_shards(tmp_path, capsys, torch_cache):
+    # The printed command as a user copies it; the suite's cache holds the ImageNet ResNet-18 (tests/conftest.py).
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), *SMALL]) == 0
+    lines = capsys.readouterr().out.rstrip().splitlines()
+    assert lines[-2].startswith("next: train on the shards")
+    argv = shlex.split(lines[-1])
+    assert argv[:2] == ["monorec", "train"] and argv[-2:] == ["--set", "trainer.max_steps=2"]
+    assert argv[argv.index("--shards") + 1] == str(out / "shards")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # small kernels on a shared 2-core machine
+    try:
+        assert monorec(argv[1:]) == 0
+    finally:
+        torch.set_num_threads(threads)
+    run = Path(argv[argv.index("--out") + 1])
+    assert (run / "model_best.pth").is_file() and "step" in (run / "steps.csv").read_text()
+    assert "pretrained_resnet: imagenet" in (run / "config.yaml").read_text()
