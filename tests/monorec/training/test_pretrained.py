@@ -119,3 +119,8 @@ def test_train_with_none_warns_at_start_and_after_the_run(plain_shards, empty_ca
     assert captured.err.startswith("WARNING: model.pretrained_resnet: none")
     assert captured.out.rstrip().splitlines()[-1].startswith("WARNING       random encoder")
     assert "pretrained_resnet: none" in (out / "config.yaml").read_text()
+    # A checkpoint carries its encoder: predict and evaluate read no weights file and fetch nothing.
+    checkpoint = ["--checkpoint", str(out / "model_best.pth"), "--shards", str(plain_shards), "--workers", "0"]
+    assert main(["evaluate", *checkpoint, "--device", "cpu"]) == 0
+    assert main(["predict", *checkpoint, "--device", "cpu", "--out", str(tmp_path / "pred")]) == 0
+    assert not empty_cache.exists()
