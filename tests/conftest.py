@@ -16,7 +16,6 @@ from helpers.shared_data import KITTI_EXAMPLE, REFERENCE
 
 import base.progress
 
-
 # The seed of the stand-in "ImageNet" ResNet-18 in the test cache (random weights of the right shapes).
 FAKE_IMAGENET_SEED = 21
 
