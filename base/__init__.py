@@ -12,7 +12,9 @@ from base.exports import lazy_exports
 _EXPORTS = {
     "lazy_exports": "base.exports",
     "CommandError": "base.cli",
+    "EXIT_BAD_INPUT": "base.cli",
     "EXIT_FAILED": "base.cli",
+    "EXIT_INTERRUPTED": "base.cli",
     "describe_os_error": "base.cli",
     "parse_frames": "base.cli",
     "run_guarded": "base.cli",

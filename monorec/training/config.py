@@ -66,7 +66,9 @@ class TrainDataConfig:
         False, "train only on samples whose auxiliary mask is non-empty (official index masks, mask stages)"
     )
     color_augmentation: bool = setting(True, "official colour jitter on training samples")
-    batch_size: int = setting(8, "training samples per step", ge=1)
+    batch_size: int = setting(
+        8, "training samples per step: the global batch, divided among the ranks of a distributed run", ge=1
+    )
     val_batch_size: int = setting(8, "validation samples per batch", ge=1)
     max_val_samples: Optional[int] = setting(None, "validate on the first N validation samples only; null = all", ge=1)
     num_workers: Optional[int] = setting(
@@ -145,6 +147,12 @@ class TrainerConfig:
     amp: bool = setting(False, "mixed precision (CUDA only; ignored with a note on the CPU)")
     tensorboard: bool = setting(True, "also log to TensorBoard in <out>/tensorboard when the package is installed")
     progress: bool = setting(True, "progress bar with loss and throughput on stderr")
+    collective_timeout_s: float = setting(
+        600.0,
+        "runs of several processes (torchrun): seconds a rank waits for the others in one exchange "
+        "(gradients, metrics, the end of the run) before the run fails",
+        gt=0,
+    )
 
 
 @dataclass(frozen=True)

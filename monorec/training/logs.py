@@ -85,27 +85,32 @@ class RunLogs:
     Args:
         out: the run's output folder.
         tensorboard: log to ``out/tensorboard`` too, if ``torch.utils.tensorboard`` imports.
+        enabled: False reads and writes nothing (the ranks but rank 0 of a distributed run).
     """
 
-    def __init__(self, out: Path, tensorboard: bool):
-        self.epochs = CsvLog(Path(out) / EPOCHS_CSV, "epoch")
-        self.steps = CsvLog(Path(out) / STEPS_CSV, "step")
-        self.writer = _tensorboard(Path(out) / TENSORBOARD_DIR) if tensorboard else None
+    def __init__(self, out: Path, tensorboard: bool, enabled: bool = True):
+        self.enabled = enabled
+        self.epochs = CsvLog(Path(out) / EPOCHS_CSV, "epoch") if enabled else None
+        self.steps = CsvLog(Path(out) / STEPS_CSV, "step") if enabled else None
+        self.writer = _tensorboard(Path(out) / TENSORBOARD_DIR) if tensorboard and enabled else None
 
     def resume_at(self, epoch: int, step: int) -> None:
         """Cut both logs back to a resumed checkpoint: rows after ``epoch`` and ``step`` are dropped."""
-        self.epochs.truncate(epoch)
-        self.steps.truncate(step)
+        if self.enabled:
+            self.epochs.truncate(epoch)
+            self.steps.truncate(step)
 
     def step(self, row: Mapping[str, object]) -> None:
         """Log one optimisation step's row (to ``steps.csv`` and TensorBoard)."""
-        self.steps.append(row)
-        self._scalars("train_step", row, int(row["step"]), skip=("step", "epoch"))
+        if self.enabled:
+            self.steps.append(row)
+            self._scalars("train_step", row, int(row["step"]), skip=("step", "epoch"))
 
     def epoch(self, row: Mapping[str, object]) -> None:
         """Log one epoch's row (to ``metrics.csv`` and TensorBoard)."""
-        self.epochs.append(row)
-        self._scalars("epoch", row, int(row["epoch"]), skip=("epoch",))
+        if self.enabled:
+            self.epochs.append(row)
+            self._scalars("epoch", row, int(row["epoch"]), skip=("epoch",))
 
     def _scalars(self, prefix: str, row: Mapping[str, object], step: int, skip: Iterable[str]) -> None:
         if self.writer is None:

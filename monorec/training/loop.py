@@ -11,6 +11,12 @@ any ``data.num_workers``. NOTE: another dataset goes through a DataLoader,
 whose jitter is drawn inside its workers and is exact only when resuming at
 an epoch boundary.
 
+Several processes (:mod:`monorec.training.distributed`): each rank trains
+on its share of every global batch (:func:`monorec.training.sampling.rank_batches`)
+through DDP, with per-step seeds from (seed, epoch, step, rank); the step's
+values and validation sums are reduced over the ranks, so every rank holds
+the same record; rank 0 alone writes checkpoints and logs.
+
 Batches travel as uint8 images (``ShardDataset(images="uint8")``: 4x fewer
 bytes from the workers and to the device) and become the network's float
 images on the device (:func:`monorec.data.to_network`).
@@ -30,11 +36,12 @@ from torch.utils.data import DataLoader, Dataset
 from monorec.metrics import depth_metrics, mask_metrics
 from monorec.network_input import to_network
 from monorec.shard_loader import ShardLoader, can_read_in_place
-from monorec.training import checkpointing
+from monorec.training import checkpointing, distributed
 from monorec.training.config import LossConfig, TrainDataConfig, TrainerConfig
+from monorec.training.distributed import RankInfo
 from monorec.training.logs import RunLogs
 from monorec.training.progress import EpochProgress
-from monorec.training.sampling import epoch_batches, loader_seed
+from monorec.training.sampling import epoch_batches, loader_seed, rank_batches, validation_batches
 from monorec.training.stages import TrainingStage
 
 BEST_NAME = "model_best.pth"
@@ -119,6 +126,8 @@ class Trainer:
     logs: RunLogs
     state: TrainState
     log: Callable[[str], None] = print
+    ranks: RankInfo = field(default_factory=RankInfo)
+    network: Optional[torch.nn.Module] = None  # the forward passes in DDP (several ranks); None = ``model``
     result: TrainResult = field(init=False)
 
     def run(self) -> TrainResult:
@@ -136,6 +145,8 @@ class Trainer:
             if not self._epoch(self.state.epoch + 1):
                 break
         self.logs.close()
+        if self.ranks.distributed:
+            distributed.wait_for_all(self.device)
         return self.result
 
     # ---------------------------------------------------------------- steps
@@ -148,10 +159,11 @@ class Trainer:
         for name in self.frozen:  # frozen modules stay deterministic (MaskModule dropout)
             getattr(self.model, f"{checkpointing.OFFICIAL_MODULE[name]}_module").eval()
 
-    def _forward(self, sample: dict, target: torch.Tensor) -> tuple[dict, dict]:
+    def _forward(self, sample: dict, target: torch.Tensor, train: bool = False) -> tuple[dict, dict]:
         amp = self.scaler.is_enabled()
         with torch.autocast(self.device.type, dtype=torch.float16, enabled=amp):
-            pred = self.spec.predict(self.model, sample)
+            # Training steps of several ranks go through DDP, whose forward readies the gradients' reduction.
+            pred = self.network(sample) if train and self.network is not None else self.spec.predict(self.model, sample)
         terms = self.spec.loss(pred, sample, target, self.weights, self.moving_pixel_ratio)
         return pred, terms
 
@@ -178,13 +190,18 @@ class Trainer:
 
     def _epoch(self, epoch: int) -> bool:
         """Train (the rest of) one epoch; False if it stopped at ``max_steps`` before its end."""
-        batches = epoch_batches(
-            len(self.train_set), self.data.batch_size, self.trainer.steps_per_epoch, self.seed, epoch
+        batches = rank_batches(
+            epoch_batches(len(self.train_set), self.data.batch_size, self.trainer.steps_per_epoch, self.seed, epoch),
+            self.ranks.rank,
+            self.ranks.world_size,
         )
         start = self.state.batch_in_epoch
         totals = Means(self.state.epoch_totals if start else None)
         progress = EpochProgress(
-            f"epoch {epoch}/{self.trainer.epochs}", len(batches), done=start, enabled=self.trainer.progress
+            f"epoch {epoch}/{self.trainer.epochs}",
+            len(batches),
+            done=start,
+            enabled=self.trainer.progress and self.ranks.main,
         )
         lr = self.optimizer.param_groups[0]["lr"]
         started = time.monotonic()
@@ -193,13 +210,17 @@ class Trainer:
         for sample, target in self._loader(self.train_set, epoch, batch_sampler=batches[start:]):
             sample, target = to_network(to_device(sample, self.device)), to_device(target, self.device)
             self.optimizer.zero_grad(set_to_none=True)
-            pred, terms = self._forward(sample, target)
+            if self.ranks.distributed:
+                distributed.seed_step(self.seed, epoch, self.state.step, self.ranks.rank, self.device)
+            pred, terms = self._forward(sample, target, train=True)
             self.scaler.scale(terms["loss"]).backward()
             self.scaler.step(self.optimizer)
             self.scaler.update()
             values = self._metrics(pred, sample, target, terms)
+            if self.ranks.distributed:  # the global batch's values: the mean of the ranks' equal shares
+                values = distributed.mean_over_ranks(values, self.device)
             totals.add(values)
-            n = target.shape[0]
+            n = target.shape[0] * self.ranks.world_size
             samples += n
             self.state.step += 1
             self.state.batch_in_epoch += 1
@@ -229,12 +250,20 @@ class Trainer:
 
     def _validate(self, epoch: int) -> dict[str, float]:
         self.model.eval()
+        if self.ranks.distributed:
+            distributed.share_buffers(self.model)  # every rank validates the model rank 0 saves
         totals = Means()
+        batches = validation_batches(
+            len(self.val_set), self.data.val_batch_size, self.ranks.rank, self.ranks.world_size
+        )
         with torch.no_grad():
-            for sample, target in self._loader(self.val_set, epoch, batch_size=self.data.val_batch_size, shuffle=False):
+            for sample, target in self._loader(self.val_set, epoch, batch_sampler=batches):
                 sample, target = to_network(to_device(sample, self.device)), to_device(target, self.device)
                 pred, terms = self._forward(sample, target)
                 totals.add(self._metrics(pred, sample, target, terms))
+        if self.ranks.distributed:
+            sums, counts = distributed.sum_over_ranks(totals.sums, totals.counts, self.device)
+            totals = Means({"sums": sums, "counts": counts})
         return totals.means("val_")
 
     def _improved(self, value: float) -> bool:
@@ -257,14 +286,23 @@ class Trainer:
         if epoch % self.trainer.save_period == 0 or last_epoch:
             written = self.result.last = self._save(self.out / EPOCH_NAME.format(epoch=epoch))
         if best:
-            target = self.out / BEST_NAME
-            self.result.best = checkpointing.copy(written, target) if written else self._save(target)
+            self.result.best = self._save_best(written)
         self.logs.epoch(record)
         self.result.epochs.append(record)
         shown = ", ".join(f"{k} {v:.4g}" for k, v in record.items() if k in (key, "train_loss", "val_loss"))
         self.log(f"epoch {epoch}: {shown}{' (best)' if best else ''}")
 
+    def _save_best(self, written: Optional[Path]) -> Path:
+        """``model_best.pth``: a copy of the checkpoint just ``written``, else written now."""
+        target = self.out / BEST_NAME
+        if not written:
+            return self._save(target)
+        return checkpointing.copy(written, target) if self.ranks.main else target
+
     def _save(self, path: Path) -> Path:
+        """Write a checkpoint at ``path`` (rank 0 alone: every rank holds the same model)."""
+        if not self.ranks.main:
+            return path
         extra = {
             "scheduler": self.scheduler.state_dict(),
             "step": self.state.step,
@@ -272,6 +310,7 @@ class Trainer:
             "epoch_totals": self.state.epoch_totals,
             "rng": checkpointing.rng_state(),
             "grad_scaler": self.scaler.state_dict(),
+            "world_size": self.ranks.world_size,
         }
         return checkpointing.save(
             path,

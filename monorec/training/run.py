@@ -6,6 +6,10 @@ It builds the stage's model, starts it from the previous stage's checkpoint
 ``checkpoint-epoch<N>.pth``, ``model_best.pth``, ``checkpoint-step<N>.pth``
 (a capped run), ``metrics.csv``, ``steps.csv``, ``config.yaml`` and, when
 installed, ``tensorboard/``.
+
+Under torchrun (``monorec train --nproc N``, docs/training.md) each process
+runs :func:`train`: it joins the process group, reads its share of every
+global batch and trains through DDP; rank 0 alone writes into ``out``.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import dataclasses
 import math
 import random
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional, Union
 
@@ -33,9 +38,10 @@ from monorec.data import (
 from monorec.mask_counts import MASK_METRICS
 from monorec.metrics import DEPTH_METRICS
 from monorec.model import Mode, MonoRecModel
-from monorec.training import checkpointing
+from monorec.training import checkpointing, distributed
 from monorec.training.checkpointing import CheckpointError
 from monorec.training.config import TrainConfig
+from monorec.training.distributed import RankInfo
 from monorec.training.logs import RunLogs
 from monorec.training.loop import Trainer, TrainResult, TrainState
 from monorec.training.schedule import build_optimizer, build_scheduler
@@ -57,6 +63,39 @@ def resolve_device(requested: str) -> torch.device:
     if requested == "cuda" and not torch.cuda.is_available():
         raise TrainError("runtime.device is cuda but torch sees no GPU")
     return torch.device(requested)
+
+
+def rank_device(device: torch.device, ranks: RankInfo) -> torch.device:
+    """This rank's device: GPU ``LOCAL_RANK`` (made current) in a CUDA run of several ranks, else ``device``."""
+    if device.type != "cuda" or not ranks.distributed:
+        return device
+    gpus = torch.cuda.device_count()
+    if ranks.local_rank >= gpus:
+        raise TrainError(
+            f"rank {ranks.rank} is process {ranks.local_rank} of its node, which has {gpus} GPU(s): "
+            f"start at most one process per GPU (--nproc {gpus})"
+        )
+    device = torch.device("cuda", ranks.local_rank)
+    torch.cuda.set_device(device)
+    return device
+
+
+def check_global_batch(batch_size: int, world_size: int) -> None:
+    """Refuse a global batch (``data.batch_size``) that the ranks cannot share equally."""
+    if batch_size % world_size:
+        below, above = batch_size // world_size * world_size, (batch_size // world_size + 1) * world_size
+        raise TrainError(
+            f"data.batch_size is {batch_size}, the global batch of all {world_size} ranks: it must be a multiple "
+            f"of {world_size} (each rank reads batch_size / {world_size} samples per step), "
+            f"e.g. {' or '.join(str(b) for b in (below, above) if b)}"
+        )
+
+
+def loader_workers(cfg: TrainConfig, ranks: RankInfo) -> int:
+    """``data.num_workers``, else the CPUs (at most 4) shared by this node's ranks, at least 1 each."""
+    if cfg.data.num_workers is not None:
+        return cfg.data.num_workers
+    return max(1, min(default_loader_workers(), default_loader_workers(limit=1 << 20) // ranks.local_world_size))
 
 
 def seed_everything(seed: int) -> None:
@@ -174,6 +213,17 @@ def check_monitor(cfg: TrainConfig, spec: TrainingStage, mask_metrics: bool) -> 
         )
 
 
+@dataclass(frozen=True)
+class RunInputs:
+    """What a run reads besides its config: shards, the checkpoint it starts from, the shard check."""
+
+    shards: PathLike
+    val_shards: Optional[PathLike]
+    init: Optional[PathLike]
+    resume: Optional[PathLike]
+    verify: bool
+
+
 def train(
     cfg: TrainConfig,
     out: PathLike,
@@ -185,7 +235,7 @@ def train(
     verify: bool = True,
     log: Callable[[str], None] = lambda text: print(text, file=sys.stderr),
 ) -> TrainResult:
-    """Train one stage.
+    """Train one stage (in this process, or as one rank of a torchrun launch).
 
     Args:
         cfg: the stage's configuration (``configs/train/<stage>.yaml``).
@@ -198,39 +248,55 @@ def train(
         verify: check before starting that every shard has the size its
             manifest records (``--no-verify`` skips it); reads are checked
             anyway (per-chunk checksums).
-        log: where one-line messages go.
+        log: where one-line messages go (rank 0's only, in a distributed run).
 
     Raises:
         TrainError, CheckpointError, monorec.data.ShardError: the run cannot start.
         OSError: writing into ``out`` failed (e.g. disk full), naming the file.
     """
-    spec = STAGES[cfg.stage]
     shards = shards if shards is not None else cfg.data.shards
-    val_shards = val_shards if val_shards is not None else cfg.data.val_shards
     if shards is None:
         raise TrainError("no training shards: pass --shards or set data.shards")
-    device = resolve_device(cfg.runtime.device)
+    val_shards = val_shards if val_shards is not None else cfg.data.val_shards
+    start = init if init is not None else cfg.init_from
+    inputs = RunInputs(shards, val_shards, start if resume is None else None, resume, verify)  # resume loads it all
+    ranks = distributed.from_environment()
+    check_global_batch(cfg.data.batch_size, ranks.world_size)
+    device = rank_device(resolve_device(cfg.runtime.device), ranks)
+    with distributed.process_group(ranks, device, cfg.trainer.collective_timeout_s):
+        return _run(cfg, Path(out), inputs, ranks, device, log if ranks.main else lambda text: None)
+
+
+def _run(
+    cfg: TrainConfig, out: Path, inputs: RunInputs, ranks: RankInfo, device: torch.device, log: Callable[[str], None]
+) -> TrainResult:
+    """Set up the stage's run on this rank (see :func:`train`) and train it."""
+    spec = STAGES[cfg.stage]
     seed_everything(cfg.runtime.seed)
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    if verify:
-        for folder in (shards, val_shards):
+    if inputs.verify:
+        for folder in (inputs.shards, inputs.val_shards):
             if folder is not None:
                 check_shard_sizes(folder)
-    train_set, val_set, mask_metrics = open_datasets(cfg, spec, shards, val_shards)
+    train_set, val_set, mask_metrics = open_datasets(cfg, spec, inputs.shards, inputs.val_shards)
     ratio = moving_pixel_ratio(cfg, spec, train_set)
     check_monitor(cfg, spec, mask_metrics)
-    start = init if init is not None else cfg.init_from
-    model = _initial_model(cfg, spec, start if resume is None else None, device, log)  # resume loads it all
+    model = _initial_model(cfg, spec, inputs.init, device, log)
     optimizer, scheduler, scaler = _optimization(model, cfg, device, log)
-    logs = RunLogs(out, cfg.trainer.tensorboard)
+    logs = RunLogs(out, cfg.trainer.tensorboard, enabled=ranks.main)
     state = TrainState(monitor_best=math.inf if cfg.trainer.monitor_mode == "min" else -math.inf)
-    if resume is not None:
-        state = _resume(Path(resume), cfg, model, optimizer, scheduler, scaler)
+    if inputs.resume is not None:
+        state = _resume(Path(inputs.resume), cfg, model, optimizer, scheduler, scaler, ranks.world_size, log)
         logs.resume_at(state.epoch, state.step)
-        log(f"resumed from {resume}: epoch {state.epoch} done, step {state.step}")
-    write_text_atomic(out / CONFIG_NAME, dump_yaml(cfg))
-    workers = cfg.data.num_workers if cfg.data.num_workers is not None else default_loader_workers()
+        log(f"resumed from {inputs.resume}: epoch {state.epoch} done, step {state.step}")
+    if ranks.main:
+        write_text_atomic(out / CONFIG_NAME, dump_yaml(cfg))
+    if ranks.distributed:
+        log(
+            f"{ranks.world_size} ranks ({distributed.backend(device)}, {ranks.local_world_size} on this node): "
+            f"global batch {cfg.data.batch_size} (data.batch_size) = {ranks.world_size} x "
+            f"{cfg.data.batch_size // ranks.world_size} per rank; rank 0 writes {out}"
+        )
     trainer = Trainer(
         model=model,
         spec=spec,
@@ -241,7 +307,7 @@ def train(
         scaler=scaler,
         train_set=train_set,
         val_set=val_set,
-        data=dataclasses.replace(cfg.data, num_workers=workers),
+        data=dataclasses.replace(cfg.data, num_workers=loader_workers(cfg, ranks)),
         trainer=cfg.trainer,
         seed=cfg.runtime.seed,
         device=device,
@@ -251,6 +317,8 @@ def train(
         logs=logs,
         state=state,
         log=log,
+        ranks=ranks,
+        network=distributed.wrap(model, spec.predict, device) if ranks.distributed else None,
     )
     return trainer.run()
 
@@ -284,7 +352,7 @@ def _optimization(model: MonoRecModel, cfg: TrainConfig, device: torch.device, l
     return optimizer, scheduler, torch.amp.GradScaler(device.type, enabled=amp)
 
 
-def _resume(path: Path, cfg: TrainConfig, model, optimizer, scheduler, scaler) -> TrainState:
+def _resume(path: Path, cfg: TrainConfig, model, optimizer, scheduler, scaler, world_size: int, log) -> TrainState:
     ckpt = checkpointing.load_resume(path)
     stage = checkpointing.stored_stage(ckpt)
     if stage != cfg.stage:
@@ -298,6 +366,12 @@ def _resume(path: Path, cfg: TrainConfig, model, optimizer, scheduler, scaler) -
     if scaler.is_enabled() and ckpt["grad_scaler"]:
         scaler.load_state_dict(ckpt["grad_scaler"])
     checkpointing.restore_rng(ckpt["rng"])
+    written_by = int(ckpt.get("world_size", 1))
+    if written_by != world_size:
+        log(
+            f"note: {path} was written by a run of {written_by} rank(s), this one has {world_size}: "
+            "the global batches are the same, the random flips and dropout are not"
+        )
     return TrainState(
         epoch=int(ckpt["epoch"]),
         step=int(ckpt["step"]),
