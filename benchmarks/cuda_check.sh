@@ -6,7 +6,9 @@
 #   2. `datagen build-masks --device cuda` on the demo sequence with configs/classical.yaml, and with the
 #      Mask R-CNN and VGG-16 backends (random weights), each timed;
 #   3. benchmarks/cost_volume.py --device cuda (the network's cost volume against the official algorithm);
-#   4. ShardLoader batches moved to the GPU and converted there by to_network (bit-equal to the float path).
+#   4. ShardLoader batches moved to the GPU and converted there by to_network (bit-equal to the float path);
+#   5. benchmarks/train_step.py in one process and as one DDP rank on nccl (issue 22), and, with 2 or more
+#      GPUs, a `monorec train --nproc 2` smoke run (nccl: device-tensor reductions, rank 0 writes).
 #
 #     bash benchmarks/cuda_check.sh [OUT]          # DEVICE=cpu bash ... runs the same steps on the CPU
 #
@@ -71,4 +73,16 @@ for jitter in (False, True):
         assert all(torch.equal(a.cpu(), b) for a, b in zip(on_gpu["frames"], f["frames"]))
     print(f"jitter {jitter}: uint8 batches converted on {device} equal the float batches")
 EOF
+step train-step python benchmarks/train_step.py --device "$DEVICE" --size 256x512 --batch 4 --steps 3
+if [ "$DEVICE" = cuda ]; then
+    step train-step-ddp python benchmarks/train_step.py --device cuda --size 256x512 --batch 4 --steps 3 --nproc 1 --ddp
+fi
+gpus=$(python -c "import torch; print(torch.cuda.device_count())")
+if [ "$DEVICE" = cuda ] && [ "$gpus" -ge 2 ]; then
+    step train-nccl python -m monorec.cli train --config configs/train/depth_bootstrap.yaml --shards "$OUT/shards" \
+        --val-shards "$OUT/shards" --out "$OUT/train-nccl" --nproc 2 --set data.batch_size=4 \
+        --set trainer.max_steps=4 --set trainer.steps_per_epoch=2 --set trainer.monitor=loss --set data.target=gt
+else
+    echo "== train-nccl: skipped (needs 2 GPUs; this machine has $gpus)"
+fi
 exit $status

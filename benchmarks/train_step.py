@@ -1,23 +1,34 @@
 """Training throughput per stage: one optimisation step (forward passes, loss, backward, Adam).
 
     python benchmarks/train_step.py [--size 256x512] [--batch 2] [--steps 5] [--device cpu] [--threads N]
+                                    [--nproc N] [--ddp]
 
 Prints, per stage, the median and minimum step time over ``--steps`` timed
 steps (after one warm-up step) and the training samples per second of the
 median. The batch is random images with small camera motion: the work of a
 step does not depend on the pixels (the cost volumes always sweep every depth).
+
+``--nproc N`` runs N ranks through torchrun's launcher (``elastic_launch``),
+each with the trainer's DDP wrapper (:mod:`monorec.training.distributed`:
+gloo on the CPU, nccl on CUDA, one GPU per rank) on ``--batch / N`` samples:
+``--batch`` is the global batch, a step's time is the slowest rank's, and
+samples/s counts the global batch. ``--nproc 1`` is the trainer's one
+process (no process group); ``--ddp`` puts even one rank in DDP. CPU ranks
+get ``--threads`` threads each (default: the CPUs shared by the ranks).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
+import uuid
 
 import torch
 
-from datagen.config import load_pipeline_config
-from monorec.training.config import TRAIN_STAGES, TrainConfig
+from monorec.training import distributed
+from monorec.training.config import TRAIN_STAGES, load_train_config
 from monorec.training.run import build_model
 from monorec.training.schedule import build_optimizer
 from monorec.training.stages import STAGES
@@ -62,8 +73,10 @@ def random_batch(batch: int, height: int, width: int, device: torch.device) -> t
     return {k: to(v) for k, v in sample.items()}, target.to(device)
 
 
-def time_stage(stage: str, sample: dict, target: torch.Tensor, steps: int, device: torch.device) -> list[float]:
-    cfg = load_pipeline_config(
+def time_stage(
+    stage: str, sample: dict, target: torch.Tensor, steps: int, device: torch.device, ddp: bool = False
+) -> list[float]:
+    cfg = load_train_config(
         None,
         [
             f"stage={stage}",
@@ -71,25 +84,61 @@ def time_stage(stage: str, sample: dict, target: torch.Tensor, steps: int, devic
             *(["model.freeze=[depth]"] if stage.startswith("mask") else []),
             *(["model.freeze=[mask]"] if stage == "depth_refinement" else []),
         ],
-        schema=TrainConfig,
     )
     spec = STAGES[stage]
     model = build_model(cfg).to(device).train()
     optimizer = build_optimizer(model, cfg.optimizer)
     ratio = MOVING_FRACTION if spec.uses_mask_loss else None
+    forward = distributed.wrap(model, spec.predict, device) if ddp else lambda batch: spec.predict(model, batch)
     times = []
     for i in range(steps + 1):
         if device.type == "cuda":
             torch.cuda.synchronize()
         start = time.perf_counter()
         optimizer.zero_grad(set_to_none=True)
-        spec.loss(spec.predict(model, sample), sample, target, cfg.loss, ratio)["loss"].backward()
+        spec.loss(forward(sample), sample, target, cfg.loss, ratio)["loss"].backward()
         optimizer.step()
         if device.type == "cuda":
             torch.cuda.synchronize()
         if i:  # the first step warms up allocators and kernels
             times.append(time.perf_counter() - start)
     return times
+
+
+def rank_times(args: argparse.Namespace) -> dict[str, list[float]]:
+    """One rank of ``--nproc``: its step times per stage, on its share of the global batch, through DDP."""
+    ranks = distributed.from_environment()
+    device = torch.device(args.device, ranks.local_rank) if args.device == "cuda" else torch.device("cpu")
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+    torch.set_num_threads(args.threads or max(1, (os.cpu_count() or 1) // args.nproc))
+    height, width = (int(v) for v in args.size.split("x"))
+    sample, target = random_batch(args.batch // args.nproc, height, width, device)
+    # torchrun's environment (env://); one rank too, with --ddp
+    torch.distributed.init_process_group(
+        distributed.backend(device), device_id=device if device.type == "cuda" else None
+    )
+    try:
+        return {stage: time_stage(stage, sample, target, args.steps, device, ddp=True) for stage in args.stages}
+    finally:
+        torch.distributed.destroy_process_group()
+
+
+def launch_ranks(args: argparse.Namespace) -> dict[str, list[float]]:
+    """Step times per stage of ``--nproc`` ranks (torchrun's launcher): each step's slowest rank."""
+    from torch.distributed.launcher.api import LaunchConfig, elastic_launch
+
+    config = LaunchConfig(
+        min_nodes=1,
+        max_nodes=1,
+        nproc_per_node=args.nproc,
+        run_id=str(uuid.uuid4()),
+        rdzv_backend="c10d",
+        rdzv_endpoint="localhost:0",
+        max_restarts=0,
+    )
+    per_rank = elastic_launch(config, rank_times)(args)
+    return {stage: [max(times) for times in zip(*(r[stage] for r in per_rank.values()))] for stage in args.stages}
 
 
 def main() -> None:
@@ -100,17 +149,29 @@ def main() -> None:
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     parser.add_argument("--stages", nargs="+", default=list(TRAIN_STAGES), choices=TRAIN_STAGES)
+    parser.add_argument("--nproc", type=int, default=1, help="ranks (processes) sharing the global --batch")
+    parser.add_argument("--ddp", action="store_true", help="DDP even with --nproc 1 (a process group of one)")
     args = parser.parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    if args.batch % args.nproc:
+        parser.error(f"--batch {args.batch} is the global batch: it must be a multiple of --nproc {args.nproc}")
     height, width = (int(v) for v in args.size.split("x"))
     device = torch.device(args.device)
-    sample, target = random_batch(args.batch, height, width, device)
-    name = torch.cuda.get_device_name() if device.type == "cuda" else f"CPU, {torch.get_num_threads()} threads"
-    print(f"training step, {height}x{width}, batch {args.batch}, {name}, {args.steps} steps after 1 warm-up")
-    print(f"{'stage':<18} {'median s':>9} {'min s':>8} {'samples/s':>10}")
+    if args.nproc > 1 or args.ddp:
+        threads = args.threads or max(1, (os.cpu_count() or 1) // args.nproc)
+        where = f"{args.nproc} rank(s), DDP on {distributed.backend(device)}"
+        what = torch.cuda.get_device_name() if device.type == "cuda" else f"CPU, {threads} thread(s) per rank"
+        print(f"training step, {height}x{width}, global batch {args.batch}, {where}, {what}, {args.steps} steps")
+        all_times = launch_ranks(args)
+    else:
+        if args.threads:
+            torch.set_num_threads(args.threads)
+        sample, target = random_batch(args.batch, height, width, device)
+        what = torch.cuda.get_device_name() if device.type == "cuda" else f"CPU, {torch.get_num_threads()} threads"
+        print(f"training step, {height}x{width}, batch {args.batch}, 1 process, {what}, {args.steps} steps")
+        all_times = None
+    print(f"{'stage':<18} {'median s':>9} {'min s':>8} {'samples/s':>10}  (after 1 warm-up step)")
     for stage in args.stages:
-        times = time_stage(stage, sample, target, args.steps, device)
+        times = all_times[stage] if all_times else time_stage(stage, sample, target, args.steps, device)
         median = statistics.median(times)
         print(f"{stage:<18} {median:>9.3f} {min(times):>8.3f} {args.batch / median:>10.2f}", flush=True)
 

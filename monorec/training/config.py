@@ -72,7 +72,10 @@ class TrainDataConfig:
     val_batch_size: int = setting(8, "validation samples per batch", ge=1)
     max_val_samples: Optional[int] = setting(None, "validate on the first N validation samples only; null = all", ge=1)
     num_workers: Optional[int] = setting(
-        None, "loader worker processes (0 = in the training process); null = the CPUs, at most 4", ge=0
+        None,
+        "loader worker processes (0 = in the training process); null = the CPUs (shared by a machine's ranks), "
+        "at most 4",
+        ge=0,
     )
 
 

@@ -61,11 +61,9 @@ class Launch:
 
 def cpu_threads(nproc: int) -> int:
     """Torch threads per rank on the CPU: this machine's CPUs shared by its ranks (torchrun's default is 1)."""
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    return max(1, cpus // nproc)
+    from monorec.data import default_loader_workers
+
+    return max(1, default_loader_workers(limit=1 << 20) // nproc)  # the CPUs this process may use, shared
 
 
 def launch(
@@ -90,11 +88,10 @@ def launch(
     except ChildFailedError as exc:
         rank, failure = exc.get_first_failure()
         how = f"was killed by {failure.signal_name()}" if failure.exitcode < 0 else f"exited with {failure.exitcode}"
-        others = len(exc.failures) - 1
         log(
-            f"error: rank {rank} (local rank {failure.local_rank} on {socket.gethostname()}, pid {failure.pid}) {how}"
-            f"{'; ' + str(others) + ' more rank(s) failed after it' if others else ''}; "
-            "torchrun stopped the other ranks of this machine (the rank's own message is above)"
+            f"error: rank {rank} (local rank {failure.local_rank} on {socket.gethostname()}, pid {failure.pid}) {how}, "
+            "the first rank to fail; torchrun stopped the other ranks of this machine (the rank's own message, "
+            "if it wrote one, is above)"
         )
         return failure.exitcode if failure.exitcode in RANK_EXIT_CODES else EXIT_FAILED
     except SignalException as exc:  # torchrun stopped the ranks and passes the signal on
