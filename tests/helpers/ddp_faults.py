@@ -3,8 +3,9 @@
 Run like ``python -m monorec.cli``; as the launcher (``--nproc``) it starts
 every rank with this module instead of ``monorec.cli``. Environment switches:
 
-* ``MONOREC_FAULT=kill:R:S`` / ``raise:R:S``: rank R SIGKILLs itself, or
-  raises, as its step S (1-based) starts.
+* ``MONOREC_FAULT=kill:R:S`` / ``raise:R:S`` / ``stall:R:S``: rank R
+  SIGKILLs itself, raises, or stops answering (sleeps), as its step S
+  (1-based) starts.
 * ``MONOREC_ENCODER_EVAL=1``: the ResNet's batch-norm layers use their
   running statistics in training (no batch statistics), so that the steps
   of 2 ranks x B/2 samples are those of 1 process x B.
@@ -15,6 +16,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 
 from monorec.cli import main
 from monorec.training import launch, loop
@@ -31,6 +33,8 @@ def _install_fault(spec: str) -> None:
         if train and self.ranks.rank == int(rank) and self.state.step + 1 == int(step):
             if kind == "kill":
                 os.kill(os.getpid(), signal.SIGKILL)
+            if kind == "stall":
+                time.sleep(3600)
             raise RuntimeError(f"injected fault in rank {rank} at step {step}")
         return forward(self, sample, target, train)
 

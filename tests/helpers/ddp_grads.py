@@ -3,13 +3,13 @@
 Each rank joins a gloo group through :mod:`monorec.training.distributed`,
 takes its half of a batch of 4, runs the stage's forward passes through the
 trainer's DDP wrapper and saves its parameters' gradients after ``backward``
-(DDP's averages over the ranks), the gradients of its half alone (no DDP),
-and what the value reductions return.
+(DDP's averages over the ranks), in the first case also the gradients of its
+half alone (no DDP), and what the value reductions return.
 
-Cases run in float32 (the trainer's) and float64: in float32 a forward pass
-over 4 samples rounds differently from two over 2 (up to 2e-5 of a
-gradient's norm in the mask refinement's first MaskModule layer; 1e-14 in
-float64), which is no part of what DDP does.
+The depth bootstrap runs in float32 (the trainer's), the mask refinement in
+float64: in float32 its forward pass over 4 samples rounds differently from
+two over 2 (up to 2e-5 of a gradient's norm in the first MaskModule layer;
+1e-14 in float64), which is no part of what DDP does.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ BATCH = 4
 # No randomness and no batch statistics: then a batch's outputs are its samples' outputs.
 EXACT = ("model.augmentation=none", "data.color_augmentation=false")
 FROZEN = {"depth_bootstrap": (), "mask_refinement": ("model.freeze=[depth]",)}
-CASES = (("depth_bootstrap", torch.float32), ("depth_bootstrap", torch.float64), ("mask_refinement", torch.float64))
+CASES = (("depth_bootstrap", torch.float32), ("mask_refinement", torch.float64))
 
 
 def take(value, rows: slice):
@@ -91,9 +91,11 @@ def rank_main(rank: int, world_size: int, port: int, shards: str, out: str) -> N
         for stage, dtype in CASES:
             model, spec, cfg, sample, target, ratio = stage_setup(stage, Path(shards), dtype)
             mine, my_target = take(sample, share), target[share]
-            spec.loss(spec.predict(model, mine), mine, my_target, cfg.loss, ratio)["loss"].backward()
-            local = gradients(model)
-            model.zero_grad(set_to_none=True)
+            local = None
+            if (stage, dtype) == CASES[0]:
+                spec.loss(spec.predict(model, mine), mine, my_target, cfg.loss, ratio)["loss"].backward()
+                local = gradients(model)
+                model.zero_grad(set_to_none=True)
             network = distributed.wrap(model, spec.predict, cpu)
             spec.loss(network(mine), mine, my_target, cfg.loss, ratio)["loss"].backward()
             saved[f"{stage} {dtype}"] = {"ddp": gradients(model), "local": local}

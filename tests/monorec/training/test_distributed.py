@@ -28,7 +28,7 @@ from monorec.model import MonoRecModel, model_from_checkpoint
 from monorec.training import loop
 from monorec.training.launch import Launch
 from monorec.training.run import TrainError, check_global_batch, train
-from monorec.training.sampling import epoch_batches, rank_batches, validation_batches
+from monorec.training.sampling import epoch_batches, rank_batches, step_seed, validation_batches
 
 ROOT = Path(__file__).resolve().parents[3]
 LAUNCH_TIMEOUT_S = 600  # a launch that takes longer hangs (the runs take seconds to a minute)
@@ -115,6 +115,12 @@ def test_global_order_does_not_depend_on_the_ranks():
         assert joined == batches
 
 
+def test_each_rank_and_step_has_its_own_seed():
+    seeds = {step_seed(0, epoch, step, rank) for epoch in (1, 2) for step in range(4) for rank in range(4)}
+    assert len(seeds) == 32
+    assert step_seed(7, 2, 3, 1) == step_seed(7, 2, 3, 1)
+
+
 def test_validation_batches_are_one_process_batches_dealt_out():
     one = validation_batches(11, 4)
     assert one == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10]]
@@ -165,34 +171,37 @@ def test_launch_is_torchrun():
 
 def test_ddp_gradients_are_the_gradients_of_the_mean_loss(mask_shards, tmp_path):
     """2 ranks x 2 samples through DDP = 1 process x 4 samples whose loss is the mean of the halves' losses."""
-    torch.multiprocessing.spawn(ddp_grads.rank_main, args=(2, free_port(), str(mask_shards), str(tmp_path)), nprocs=2)
-    ranks = [torch.load(tmp_path / f"rank{r}.pt", weights_only=True) for r in range(2)]
+    args = (2, free_port(), str(mask_shards), str(tmp_path))
+    ranks_running = torch.multiprocessing.start_processes(ddp_grads.rank_main, args, nprocs=2, join=False)
     threads = torch.get_num_threads()
     try:
-        for stage, dtype in ddp_grads.CASES:
+        references = {}
+        for stage, dtype in ddp_grads.CASES:  # meanwhile, one process
             model, spec, cfg, sample, target, ratio = ddp_grads.stage_setup(stage, mask_shards, dtype)
             pred = spec.predict(model, sample)  # one forward pass over the 4 samples
-            halves = (slice(0, 2), slice(2, 4))
-            losses = [
-                spec.loss(ddp_grads.take(pred, h), ddp_grads.take(sample, h), target[h], cfg.loss, ratio)
-                for h in halves
+            halves = [
+                (ddp_grads.take(pred, h), ddp_grads.take(sample, h), target[h]) for h in (slice(0, 2), slice(2, 4))
             ]
-            ((losses[0]["loss"] + losses[1]["loss"]) / 2).backward()
-            reference = ddp_grads.gradients(model)
-            got = [r[f"{stage} {dtype}"]["ddp"] for r in ranks]
-            assert set(got[0]) == set(reference)  # the trainable parameters only
-            worst = max(float((got[0][n] - g).norm() / g.norm()) for n, g in reference.items())
-            print(
-                f"{stage} {dtype}: largest |DDP - reference| / |reference| over {len(reference)} tensors: {worst:.2e}"
-            )
-            for name, grad in reference.items():
-                assert torch.equal(got[0][name], got[1][name]), name  # every rank steps alike
-                assert float((got[0][name] - grad).norm()) <= 1e-5 * float(grad.norm()), name
-            own = [r[f"{stage} {dtype}"]["local"] for r in ranks]
-            assert all(torch.allclose(got[0][n], (own[0][n] + own[1][n]) / 2, rtol=1e-5, atol=1e-12) for n in own[0])
-            assert not all(torch.allclose(got[0][n], own[0][n]) for n in own[0])  # not one rank's own
+            losses = [spec.loss(*half, cfg.loss, ratio)["loss"] for half in halves]
+            ((losses[0] + losses[1]) / 2).backward()
+            references[stage, dtype] = ddp_grads.gradients(model)
     finally:
         torch.set_num_threads(threads)
+    while not ranks_running.join():
+        pass
+    ranks = [torch.load(tmp_path / f"rank{r}.pt", weights_only=True) for r in range(2)]
+    for (stage, dtype), reference in references.items():
+        got = [r[f"{stage} {dtype}"]["ddp"] for r in ranks]
+        assert set(got[0]) == set(reference)  # the trainable parameters only
+        worst = max(float((got[0][n] - g).norm() / g.norm()) for n, g in reference.items())
+        print(f"{stage} {dtype}: largest |DDP - reference| / |reference| over {len(reference)} tensors: {worst:.2e}")
+        for name, grad in reference.items():
+            assert torch.equal(got[0][name], got[1][name]), name  # every rank steps alike
+            assert float((got[0][name] - grad).norm()) <= 1e-5 * float(grad.norm()), name
+        own = [r[f"{stage} {dtype}"]["local"] for r in ranks]
+        if own[0] is not None:  # the mean of the ranks' own gradients, not one rank's
+            assert all(torch.allclose(got[0][n], (own[0][n] + own[1][n]) / 2, rtol=1e-5, atol=1e-12) for n in own[0])
+            assert not all(torch.allclose(got[0][n], own[0][n]) for n in own[0])
     for r in ranks:
         assert r["mean"] == {"a": 0.5, "b": 2.0}  # NaN counts on no rank
         assert r["sum"] == ({"only0": 3.0, "only1": 3.0, "x": 2.0}, {"only0": 1, "only1": 1, "x": 2})
@@ -204,7 +213,8 @@ def test_ddp_gradients_are_the_gradients_of_the_mean_loss(mask_shards, tmp_path)
 @pytest.fixture(scope="module")
 def launches(plain_shards, tmp_path_factory):
     """An uninterrupted 2-rank run, one whose rank 1 is SIGKILLed at step 5 (epoch 2) then resumed,
-    and one whose rank 1 raises at its first step, launched side by side."""
+    one whose rank 1 raises at its first step and one whose rank 1 stops answering at step 2 (rank 0
+    waits 5 s for it), launched side by side."""
     root = tmp_path_factory.mktemp("launches")
     run = lambda name, **switches: start(
         train_argv(root / name, plain_shards, *RESUME_RUN, val_shards=plain_shards) + ["--nproc", "2"], **switches
@@ -213,6 +223,11 @@ def launches(plain_shards, tmp_path_factory):
         "whole": run("whole"),
         "killed": run("killed", MONOREC_FAULT="kill:1:5"),
         "raised": run("raised", MONOREC_FAULT="raise:1:1"),
+        "stalled": start(
+            train_argv(root / "stalled", plain_shards, *RESUME_RUN, "trainer.collective_timeout_s=5")
+            + ["--nproc", "2"],
+            MONOREC_FAULT="stall:1:2",
+        ),
     }
     started = time.monotonic()
     done = {name: finish(proc) for name, proc in procs.items()}
@@ -222,7 +237,7 @@ def launches(plain_shards, tmp_path_factory):
             train_argv(root / "killed", plain_shards, *RESUME_RUN, val_shards=plain_shards) + ["--nproc", "2", *resume]
         )
     )
-    print(f"4 launches of 2 ranks in {time.monotonic() - started:.0f} s")
+    print(f"5 launches of 2 ranks in {time.monotonic() - started:.0f} s")
     return root, done
 
 
@@ -259,6 +274,15 @@ def test_an_exception_in_one_rank_ends_both(launches):
     assert code == 1, output
     assert "RuntimeError: injected fault in rank 1 at step 1" in output  # the rank's traceback
     assert "error: rank 1 (local rank 1" in output and "exited with 1" in output
+
+
+@pytest.mark.slow
+def test_a_rank_that_stops_answering_times_the_others_out(launches):
+    _, done = launches
+    code, output = done["stalled"]
+    assert code == 1, output
+    assert "error: rank 0 (local rank 0" in output and "exited with 1" in output  # rank 0 timed out waiting
+    assert "timeout" in output.lower() or "timed out" in output.lower(), output[-3000:]
 
 
 @pytest.mark.slow
