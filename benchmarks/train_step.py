@@ -25,6 +25,7 @@ import statistics
 import time
 import uuid
 
+import common
 import torch
 
 from monorec.training import distributed
@@ -112,7 +113,7 @@ def rank_times(args: argparse.Namespace) -> dict[str, list[float]]:
     if device.type == "cuda":
         torch.cuda.set_device(device)
     torch.set_num_threads(args.threads or max(1, (os.cpu_count() or 1) // args.nproc))
-    height, width = (int(v) for v in args.size.split("x"))
+    height, width = common.parse_size(args.size)
     sample, target = random_batch(args.batch // args.nproc, height, width, device)
     # torchrun's environment (env://); one rank too, with --ddp
     torch.distributed.init_process_group(
@@ -154,7 +155,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.batch % args.nproc:
         parser.error(f"--batch {args.batch} is the global batch: it must be a multiple of --nproc {args.nproc}")
-    height, width = (int(v) for v in args.size.split("x"))
+    height, width = common.parse_size(args.size)
     device = torch.device(args.device)
     if args.nproc > 1 or args.ddp:
         threads = args.threads or max(1, (os.cpu_count() or 1) // args.nproc)
