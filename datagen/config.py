@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
 from base import load_config, section, setting
+from datagen.tum_config import TumMonoConfig, TumRgbdConfig
 from monorec import CostVolumeConfig, RuntimeConfig
 
 # --------------------------------------------------------------------------- data
@@ -40,7 +41,9 @@ class CustomLayoutConfig:
 class DataConfig:
     """Which dataset layout to read and how frames become samples."""
 
-    layout: Literal["kitti", "custom"] = setting("kitti", "dataset folder layout")
+    layout: Literal["kitti", "custom", "tum-rgbd", "tum-mono"] = setting(
+        "kitti", "dataset folder layout (tum-rgbd, tum-mono: docs/tum.md)"
+    )
     target_size: tuple[int, int] = setting((256, 512), "H, W of every image the pipeline sees (multiples of 32)")
     left_dir: str = setting("image_2", "KITTI: left colour images")
     right_dir: str = setting("image_3", "KITTI: right colour images")
@@ -54,6 +57,8 @@ class DataConfig:
         False, "accept greyscale left/right images and convert them to RGB (false: a grey image is an error)"
     )
     custom: CustomLayoutConfig = section(CustomLayoutConfig)
+    tum_rgbd: TumRgbdConfig = section(TumRgbdConfig)
+    tum_mono: TumMonoConfig = section(TumMonoConfig)
 
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""

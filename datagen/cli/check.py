@@ -3,9 +3,9 @@
 First every sequence is opened as the other commands open it (names,
 metadata files, every image header: sizes and modes); then every file the
 pipeline would read is decoded in full: left and right images (RGB, or
-grey with ``data.convert_grey: true``), depth PNGs (16-bit) and, with
-``instances.backend: files``, instance PNGs (16-bit). The first problem is
-printed naming the file and the exit code is 2.
+grey with ``data.convert_grey: true`` or a layout of grey images), depth
+PNGs (16-bit) and, with ``instances.backend: files``, instance PNGs
+(16-bit). The first problem is printed naming the file and the exit code is 2.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import argparse
 
 from base import Progress
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
+from datagen.config import DataConfig
 from datagen.readers import SequenceInfo, open_sequences
 from datagen.readers.decode_check import DecodedFiles, decode_sequence, files_to_decode
 
@@ -43,15 +44,35 @@ def run(args: argparse.Namespace) -> int:
             decoded = decode_sequence(reader, instance_dir, bar.advance)
         finally:
             bar.close()
-        print(format_info(reader.info, cfg.data.sparse_depth_dir, cfg.data.gt_depth_dir))
-        print(format_decoded(decoded, reader.convert_grey))
+        print(format_info(reader.info, *depth_sources(cfg.data)))
+        print(format_decoded(decoded, reader.convert_grey, reader.source.grey_images))
     print(f"ok: {len(readers)} sequence(s) load and every file decodes")
     return 0
 
 
-def format_decoded(decoded: DecodedFiles, convert_grey: bool) -> str:
-    """The ``decoded`` line of a sequence's summary."""
-    colour = "RGB or grey (converted: data.convert_grey)" if convert_grey else "RGB"
+def depth_sources(data: DataConfig) -> tuple[str, str]:
+    """Where the layout's sparse and GT depth come from, for the summary: ``(sparse, gt)``."""
+    if data.layout == "custom":
+        return data.custom.sparse_depth_dir, data.custom.gt_depth_dir
+    if data.layout == "tum-rgbd":
+        rgbd = data.tum_rgbd
+        return (
+            "none in this layout",
+            f"{rgbd.depth_list}, metres = value x {rgbd.depth_correction} / {rgbd.depth_factor}",
+        )
+    if data.layout == "tum-mono":
+        return "none in this layout", "none in this layout"
+    return data.sparse_depth_dir, data.gt_depth_dir
+
+
+def format_decoded(decoded: DecodedFiles, convert_grey: bool, grey_layout: bool = False) -> str:
+    """The ``decoded`` line of a sequence's summary (``grey_layout``: the layout's images are grey)."""
+    if grey_layout:
+        colour = "grey or RGB (grey repeated to 3 channels: the layout's images are grey)"
+    elif convert_grey:
+        colour = "RGB or grey (converted: data.convert_grey)"
+    else:
+        colour = "RGB"
     parts = [f"{decoded.images} images ({colour})", f"{decoded.depth_pngs} depth PNGs (16-bit)"]
     if decoded.instance_pngs:
         parts.append(f"{decoded.instance_pngs} instance PNGs (16-bit)")
@@ -78,4 +99,4 @@ def format_info(info: SequenceInfo, sparse_dir: str, gt_dir: str) -> str:
         f"  sparse depth  {info.sparse_depth_frames} of {n} frames ({sparse_dir})",
         f"  GT depth      {info.gt_depth_frames} of {n} frames ({gt_dir})",
     ]
-    return "\n".join(lines)
+    return "\n".join(lines + [f"  note          {note}" for note in info.notes])

@@ -28,12 +28,13 @@ RANDOM_WEIGHTS_WARNING = (
 
 
 def check_stereo(readers: Sequence[Any]) -> None:
-    """Refuse monocular sequences (masks need a stereo frame)."""
+    """Refuse monocular sequences (masks need a stereo frame); TUM RGB-D and TUM-Mono are always monocular."""
     for reader in readers:
         if not reader.is_stereo:
             raise DatasetError(
-                f"sequence {reader.name} is monocular (no right images): auxiliary masks need a stereo "
-                "frame for the static depth D_t^S and the stereo warp of the moving-pixel rule",
+                f"sequence {reader.name} is monocular ({reader.source.layout} layout, no right images): "
+                "auxiliary masks need a stereo frame: the static depth D_t^S is computed from the stereo "
+                "pair, and the moving-pixel rule warps the stereo frame (build shards with --no-masks instead)",
                 reader.source.root,
             )
 

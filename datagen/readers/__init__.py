@@ -1,4 +1,4 @@
-"""Dataset readers: KITTI Odometry and the custom layout, both to :class:`Frame`.
+"""Dataset readers: KITTI Odometry, the custom layout, TUM RGB-D and TUM-Mono VO, all to :class:`Frame`.
 
 Use :func:`open_sequences` at the edge of a command: it checks every
 sequence's metadata before any work starts, so a bad dataset stops the
@@ -16,6 +16,8 @@ from datagen.readers.custom import find_custom_sequence
 from datagen.readers.kitti import find_kitti_sequence
 from datagen.readers.names import check_sequence_name
 from datagen.readers.sequence import Frame, SequenceInfo, SequenceReader, SequenceSource
+from datagen.readers.tum_mono import find_tum_mono_sequence
+from datagen.readers.tum_rgbd import find_tum_rgbd_sequence
 
 __all__ = [
     "Frame",
@@ -26,6 +28,14 @@ __all__ = [
     "open_sequence",
     "open_sequences",
 ]
+
+# data.layout -> the function that finds and checks one sequence's files.
+LAYOUTS = {
+    "kitti": find_kitti_sequence,
+    "custom": find_custom_sequence,
+    "tum-rgbd": find_tum_rgbd_sequence,
+    "tum-mono": find_tum_mono_sequence,
+}
 
 
 def open_sequence(root: Path, name: str, data: DataConfig) -> SequenceReader:
@@ -39,8 +49,8 @@ def open_sequence(root: Path, name: str, data: DataConfig) -> SequenceReader:
     root = Path(root)
     if not root.is_dir():
         raise DatasetError("dataset folder not found", root)
-    find = find_kitti_sequence if data.layout == "kitti" else find_custom_sequence
-    return SequenceReader(find(root, name, data), data.target_size, data.dvso_baseline_constant, data.convert_grey)
+    source = LAYOUTS[data.layout](root, name, data)
+    return SequenceReader(source, data.target_size, data.dvso_baseline_constant, data.convert_grey)
 
 
 def open_sequences(root: Path, names: Sequence[str], data: DataConfig) -> list[SequenceReader]:

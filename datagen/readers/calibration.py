@@ -1,4 +1,4 @@
-"""Camera calibration files: KITTI ``calib.txt`` and the custom ``camera.yaml``."""
+"""Camera calibration files: KITTI ``calib.txt``, the custom ``camera.yaml`` and TUM-Mono's ``camera.txt``."""
 
 from __future__ import annotations
 
@@ -98,3 +98,53 @@ def read_camera_yaml(path: Path, need_right: bool) -> Calibration:
         if key in values and values[key] <= 0:
             raise DatasetError(f"'{key}' must be positive, got {values[key]}", path)
     return Calibration(values["fx"], values["fy"], values["cx"], values["cy"], values.get("baseline"))
+
+
+def read_relative_camera(path: Path, source_hw: tuple[int, int]) -> Calibration:
+    """TUM-Mono's ``camera.txt``: first line ``[MODEL] fx fy cx cy [...]``, relative to width and height.
+
+    As the official loader: the values are multiplied by the images' width
+    (fx, cx) and height (fy, cy), with no half-pixel shift (DSO's own reader
+    subtracts 0.5 from cx, cy; MonoRec does not). Values after the fourth
+    (a distortion parameter, 0 for rectified images) are ignored.
+
+    Args:
+        path: the file.
+        source_hw: (H, W) of the images, pixels.
+
+    Raises:
+        DatasetError: missing file, fewer than 4 numbers on the first line, a
+            non-positive focal length, or cx, cy outside 0..1 (pixels, not relative).
+    """
+    if not path.is_file():
+        raise DatasetError("camera file not found (first line: fx fy cx cy relative to width and height)", path)
+    lines = [(n, line) for n, line in enumerate(read_text_file(path, "camera file").splitlines(), 1) if line.strip()]
+    if not lines:
+        raise DatasetError("camera file is empty", path)
+    number, line = lines[0]
+    parts = line.split()
+    if not _is_number(parts[0]):  # a model name first ("Pinhole", "RadTan", ...)
+        parts = parts[1:]
+    if len(parts) < 4 or not all(_is_number(p) for p in parts[:4]):
+        raise DatasetError(
+            f"expected 'fx fy cx cy' (relative) on the first line, got {line.strip()[:60]!r}", path, number
+        )
+    fx, fy, cx, cy = (float(p) for p in parts[:4])
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+        raise DatasetError(f"fx, fy must be positive and all values finite, got {fx} {fy} {cx} {cy}", path, number)
+    if not (0 <= cx <= 1 and 0 <= cy <= 1):
+        raise DatasetError(
+            f"cx {cx}, cy {cy} are not relative to the image size (0..1); the first line holds relative values",
+            path,
+            number,
+        )
+    h, w = source_hw
+    return Calibration(fx * w, fy * h, cx * w, cy * h, None)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

@@ -9,8 +9,9 @@ sequence, fully:
 
 - left and right images: RGB (or grey with ``data.convert_grey``), the
   sequence's size, every pixel decodable;
-- depth PNGs (``sparse_depth_dir``, ``gt_depth_dir``): single-channel 16-bit
-  (:mod:`datagen.readers.image_modes`), every pixel decodable;
+- depth PNGs (``sparse_depth_dir``, ``gt_depth_dir``, TUM RGB-D's ``depth.txt``):
+  single-channel 16-bit (:mod:`datagen.readers.image_modes`), every pixel
+  decodable, TUM RGB-D's of the colour images' size;
 - instance PNGs, when ``instances.backend`` is ``files``: present for every
   frame, single-channel 16-bit at the source size.
 
@@ -27,7 +28,7 @@ from typing import Callable, Optional
 from PIL import Image
 
 from datagen.errors import DatasetError
-from datagen.readers.depth_targets import read_uint16_png
+from datagen.readers.depth_targets import check_depth_size, read_uint16_png
 from datagen.readers.image_modes import DECODE_ERRORS, check_colour_mode
 from datagen.readers.instances import instance_png_path, read_instance_png
 from datagen.readers.sequence import SequenceReader
@@ -81,7 +82,9 @@ def decode_sequence(
             tick()
         for table in (src.sparse_depth, src.gt_depth):
             if frame_id in table:
-                read_uint16_png(table[frame_id])
+                values = read_uint16_png(table[frame_id])
+                if table is src.gt_depth and src.gt_depth_units is not None:  # registered depth: the images' size
+                    check_depth_size(values.shape, src.source_hw, table[frame_id])
                 depth += 1
                 tick()
         if instance_dir is not None:

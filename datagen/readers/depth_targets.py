@@ -9,6 +9,7 @@ the synthetic-scene writer (and tests) encode.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from PIL import Image
@@ -21,6 +22,9 @@ LIDAR_SCALE = 256.0  # KITTI: png value = depth in metres * 256
 LIDAR_MAX_DEPTH_M = 255.0  # deepest depth the encoding holds (65535 / 256 = 255.99 m)
 DVSO_SCALE = 65535.0  # DVSO: the largest PNG value
 DVSO_BASELINE_CONSTANT = 0.54  # the 0.54 of the DVSO encoding (metres); not the rig's baseline
+TUM_DEPTH_FACTOR = 5000.0  # TUM RGB-D: png value = depth in metres * 5000
+TUM_DEPTH_CORRECTION = 1.035  # the official MonoRec loader's scale correction: metres = value * 1.035 / 5000
+TUM_METRES_PER_VALUE = TUM_DEPTH_CORRECTION / TUM_DEPTH_FACTOR
 
 
 # ---------------------------------------------------------------- encodings
@@ -60,21 +64,40 @@ def decode_dvso(
     return source_width * values / (baseline_constant * source_fx * DVSO_SCALE)
 
 
+def encode_tum_depth(depth_m: np.ndarray, metres_per_value: float = TUM_METRES_PER_VALUE) -> np.ndarray:
+    """TUM RGB-D depth values ``round(depth / metres_per_value)`` (uint16); depths <= 0 or too deep become 0."""
+    v = np.rint(depth_m / metres_per_value)
+    return np.where((depth_m > 0.0) & (v <= 65535), v, 0).astype(np.uint16)
+
+
+def decode_tum_depth(values: np.ndarray, metres_per_value: float = TUM_METRES_PER_VALUE) -> np.ndarray:
+    """Inverse depth (1/m) ``1 / (v * metres_per_value)`` of nonzero TUM RGB-D depth values."""
+    return 1.0 / (values * metres_per_value)
+
+
 # ------------------------------------------------------------------ readers
 
 
-def check_depth_png_header(path: Path) -> None:
+def check_depth_png_header(path: Path, registered_hw: Optional[tuple[int, int]] = None) -> None:
     """Raise unless ``path`` opens as a single-channel 16-bit PNG (header only, no pixel decoded).
 
+    Args:
+        path: the PNG.
+        registered_hw: (H, W) the PNG must have (a depth image registered to
+            colour images of that size, TUM RGB-D), or None for any size.
+
     Raises:
-        DatasetError: unreadable, or not 16-bit (an 8-bit PNG would give inverse depths 256x too large).
+        DatasetError: unreadable, not 16-bit (an 8-bit PNG would give inverse depths 256x too large),
+            or not of ``registered_hw``.
     """
     try:
         with Image.open(path) as img:
-            mode = img.mode
+            mode, hw = img.mode, (img.height, img.width)
     except DECODE_ERRORS as exc:
         raise DatasetError(f"cannot read depth PNG: {exc}", path) from None
     check_sixteen_bit_mode(mode, path, "depth PNG")
+    if registered_hw is not None:
+        check_depth_size(hw, registered_hw, path)
 
 
 def read_uint16_png(path: Path) -> np.ndarray:
@@ -133,3 +156,35 @@ def dvso_inverse_depth(
     c = np.clip(cols / raw.shape[1] * w_src, 0, w_src - 1)
     inv = decode_dvso(values, source_fx, w_src, baseline_constant)
     return scatter_points(r, c, inv, box, target_hw)
+
+
+def tum_inverse_depth(
+    path: Path,
+    box: CropBox,
+    target_hw: tuple[int, int],
+    source_hw: tuple[int, int],
+    metres_per_value: float = TUM_METRES_PER_VALUE,
+) -> np.ndarray:
+    """A TUM RGB-D depth PNG (depth = value * metres_per_value) as (H, W) float32 inverse depth, 1/m, 0 = unknown.
+
+    The depth PNG is registered to its colour image (TUM's own rule), so it
+    must have the colour images' size; its points are scattered as any other.
+
+    Raises:
+        DatasetError: unreadable, not 16-bit, or of another size than the colour images.
+    """
+    raw = read_uint16_png(path)
+    check_depth_size(raw.shape, source_hw, path)
+    rows, cols = np.nonzero(raw)
+    inv = decode_tum_depth(raw[rows, cols], metres_per_value)
+    return scatter_points(rows.astype(np.float64), cols.astype(np.float64), inv, box, target_hw)
+
+
+def check_depth_size(depth_hw: tuple[int, ...], source_hw: tuple[int, int], path: Path) -> None:
+    """Raise unless a registered depth PNG has the colour images' size (H, W)."""
+    if tuple(depth_hw) != tuple(source_hw):
+        raise DatasetError(
+            f"depth PNG is {depth_hw[1]}x{depth_hw[0]}, the colour images are {source_hw[1]}x{source_hw[0]} "
+            "(a TUM RGB-D depth image is registered to its colour image: same size)",
+            path,
+        )

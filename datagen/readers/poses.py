@@ -6,6 +6,7 @@ readers hand them on as float32 like the official loader.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,15 +50,42 @@ def read_kitti_poses(path: Path) -> np.ndarray:
     return np.stack(poses)
 
 
-def read_tum_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """A TUM trajectory: ``timestamp tx ty tz qx qy qz qw`` per line, ``#`` comments.
+@dataclass(frozen=True)
+class TumTrajectory:
+    """A TUM trajectory file as read: times, positions and unit quaternions, one entry per pose line.
 
-    Returns:
-        timestamps (N,) float64 seconds, sorted; poses (N, 4, 4) float64.
+    Attributes:
+        path: the file.
+        stamps: (N,) float64 seconds, strictly increasing.
+        positions: (N, 3) float64 ``tx ty tz``.
+        quaternions: (N, 4) float64 unit ``qx qy qz qw`` (Hamilton).
+        lines: (N,) the 1-based line number of each entry (for messages).
+    """
+
+    path: Path
+    stamps: np.ndarray
+    positions: np.ndarray
+    quaternions: np.ndarray
+    lines: np.ndarray
+
+    def matrix(self, i: int) -> np.ndarray:
+        """(4, 4) float64 camera-to-world of entry ``i``."""
+        pose = np.eye(4)
+        pose[:3, :3] = quaternion_to_matrix(self.quaternions[i])
+        pose[:3, 3] = self.positions[i]
+        return pose
+
+
+def read_tum_trajectory(path: Path) -> TumTrajectory:
+    """A TUM trajectory: ``timestamp tx ty tz qx qy qz qw`` per line, ``#`` comments and blank lines skipped.
+
+    Raises:
+        DatasetError: missing file, a line without 8 numbers, a quaternion not of unit length
+            (|q| off by more than 1e-2), a non-rigid pose, no pose, or times that do not increase.
     """
     if not path.is_file():
         raise DatasetError("poses file not found", path)
-    stamps, poses = [], []
+    stamps, positions, quaternions, lines = [], [], [], []
     for number, line in enumerate(read_text_file(path, "poses file").splitlines(), start=1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
@@ -71,14 +99,26 @@ def read_tum_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
         pose[:3, 3] = v[1:4]
         check_rigid(pose, path, number)
         stamps.append(v[0])
-        poses.append(pose)
-    if not poses:
+        positions.append(v[1:4])
+        quaternions.append(q / norm)
+        lines.append(number)
+    if not stamps:
         raise DatasetError("poses file has no poses", path)
     stamps_arr = np.array(stamps)
     if np.any(np.diff(stamps_arr) <= 0):
         bad = int(np.argmax(np.diff(stamps_arr) <= 0)) + 1
-        raise DatasetError(f"timestamps must increase (entry {bad + 1})", path)
-    return stamps_arr, np.stack(poses)
+        raise DatasetError(f"timestamps must increase (entry {bad + 1})", path, lines[bad])
+    return TumTrajectory(path, stamps_arr, np.array(positions), np.array(quaternions), np.array(lines))
+
+
+def read_tum_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A TUM trajectory (:func:`read_tum_trajectory`) as matrices.
+
+    Returns:
+        timestamps (N,) float64 seconds, sorted; poses (N, 4, 4) float64.
+    """
+    trajectory = read_tum_trajectory(path)
+    return trajectory.stamps, np.stack([trajectory.matrix(i) for i in range(len(trajectory.stamps))])
 
 
 def detect_pose_format(path: Path) -> str:

@@ -1,8 +1,9 @@
 """What a reader returns: frames at the target size, and a sequence's metadata.
 
-Layout-specific code (:mod:`datagen.readers.kitti`, :mod:`datagen.readers.custom`)
-finds the files and builds a :class:`SequenceSource`; :class:`SequenceReader`
-turns it into :class:`Frame` objects exactly as the official loader would.
+Layout-specific code (:mod:`datagen.readers.kitti`, :mod:`datagen.readers.custom`,
+:mod:`datagen.readers.tum_rgbd`, :mod:`datagen.readers.tum_mono`) finds the
+files and builds a :class:`SequenceSource`; :class:`SequenceReader` turns it
+into :class:`Frame` objects exactly as the official loader would.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from PIL import Image
 from datagen.errors import DatasetError
 from datagen.readers.calibration import Calibration
 from datagen.readers.crop_resize import CropBox, compute_crop_box, crop_resize_image, target_intrinsics
-from datagen.readers.depth_targets import dvso_inverse_depth, lidar_inverse_depth
+from datagen.readers.depth_targets import dvso_inverse_depth, lidar_inverse_depth, tum_inverse_depth
 from datagen.readers.image_modes import DECODE_ERRORS, check_colour_mode
 from datagen.readers.poses import path_length
 from monorec import frame_offsets
@@ -73,10 +74,19 @@ class SequenceSource:
         calibration: source-image intrinsics and baseline.
         source_hw: (H_src, W_src) of every image.
         sparse_depth, gt_depth: frame id -> PNG path (possibly empty).
-        layout: 'kitti' or 'custom'.
+        layout: 'kitti', 'custom', 'tum-rgbd' or 'tum-mono'.
         metadata_files: every file the poses and the calibration were read
             from (poses, calib.txt / camera.yaml, a times file), for cache
             fingerprints.
+        gt_depth_units: metres per value of a ``gt_depth`` PNG holding depth
+            (TUM RGB-D: 1.035 / 5000, registered to the colour images); None:
+            the KITTI annotated encoding (depth * 256).
+        grey_images: the layout's images may be grey (TUM-Mono); they are
+            repeated to 3 channels, whatever ``data.convert_grey`` says.
+        response: (256,) uint8 lookup every image pixel goes through after
+            the crop and resize (TUM-Mono: the inverse of ``pcalib.txt``), or None.
+        notes: what ``datagen check`` should say about the sequence beside
+            its figures (frames left out and why, units).
     """
 
     name: str
@@ -91,6 +101,10 @@ class SequenceSource:
     gt_depth: Mapping[int, Path] = field(default_factory=dict)
     layout: str = "kitti"
     metadata_files: tuple[Path, ...] = ()
+    gt_depth_units: Optional[float] = None
+    grey_images: bool = False
+    response: Optional[np.ndarray] = None
+    notes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -111,6 +125,7 @@ class SequenceInfo:
     path_length_m: float
     sparse_depth_frames: int
     gt_depth_frames: int
+    notes: tuple[str, ...] = ()
 
 
 class SequenceReader:
@@ -120,7 +135,8 @@ class SequenceReader:
         source: the checked files of the sequence.
         target_hw: (H, W) target size, pixels.
         dvso_baseline_constant: the 0.54 of the DVSO encoding.
-        convert_grey: accept grey images and convert them to RGB (``data.convert_grey``).
+        convert_grey: accept grey images and convert them to RGB (``data.convert_grey``;
+            always on for a layout of grey images).
     """
 
     def __init__(
@@ -133,7 +149,7 @@ class SequenceReader:
         self.source = source
         self.target_hw = tuple(target_hw)
         self.dvso_baseline_constant = dvso_baseline_constant
-        self.convert_grey = convert_grey
+        self.convert_grey = convert_grey or source.grey_images
         self.crop_box: CropBox = compute_crop_box(source.source_hw, self.target_hw)
         cal = source.calibration
         self.intrinsics = target_intrinsics(cal.fx, cal.fy, cal.cx, cal.cy, self.crop_box)
@@ -177,6 +193,7 @@ class SequenceReader:
             path_length_m=path_length(poses),
             sparse_depth_frames=len(self.source.sparse_depth),
             gt_depth_frames=len(self.source.gt_depth),
+            notes=self.source.notes,
         )
 
     def temporal_ids(self, frame_id: int, count: int = 2, dilation: int = 1) -> list[int]:
@@ -222,9 +239,11 @@ class SequenceReader:
                         f"{self.source.source_hw[1]}x{self.source.source_hw[0]}",
                         path,
                     )
-                return crop_resize_image(img, self.crop_box, self.target_hw)
+                image = crop_resize_image(img, self.crop_box, self.target_hw)
         except DECODE_ERRORS as exc:
             raise DatasetError(f"cannot decode image of frame {frame_id}: {exc}", path) from None
+        # NOTE: after the resize, as the official TUM-Mono loader (its lookup indexes the resized pixels).
+        return image if self.source.response is None else self.source.response[image]
 
     def read_frame(self, frame_id: int, stereo: bool = True, depth: bool = True) -> Frame:
         """One frame with its stereo image and depth targets where present."""
@@ -241,7 +260,7 @@ class SequenceReader:
                 self.dvso_baseline_constant,
             )
         if depth and frame_id in self.source.gt_depth:
-            gt = lidar_inverse_depth(self.source.gt_depth[frame_id], self.crop_box, self.target_hw)
+            gt = self._gt_inverse_depth(self.source.gt_depth[frame_id])
         with_stereo = stereo and self.is_stereo
         return Frame(
             sequence=self.source.name,
@@ -254,6 +273,13 @@ class SequenceReader:
             sparse_inv_depth=sparse,
             gt_inv_depth=gt,
         )
+
+    def _gt_inverse_depth(self, path: Path) -> np.ndarray:
+        """(H, W) float32 inverse depth of a GT depth PNG in the sequence's encoding."""
+        units = self.source.gt_depth_units
+        if units is None:
+            return lidar_inverse_depth(path, self.crop_box, self.target_hw)
+        return tum_inverse_depth(path, self.crop_box, self.target_hw, self.source.source_hw, units)
 
     def _check_id(self, frame_id: int) -> int:
         if frame_id not in self.source.left:

@@ -7,7 +7,8 @@ which mask files exist), so bad input fails before anything is written.
 
 Each shard gets a *shard key*: a digest of everything its bytes depend on
 (layout, ``data`` config, dataset and mask paths, the build's sequences, its
-samples, their input files' size and mtime, poses and intrinsics by value).
+samples, their input files' size and mtime, poses, intrinsics and a TUM-Mono
+response table by value).
 The key is stored in the shard (attribute ``shard_key``) and names the shard
 to the workflow engine (:mod:`datagen.shards.pipeline`).
 """
@@ -128,8 +129,9 @@ def plan_build(
 
     Raises:
         DatasetError: a bad dataset or sequence name, no samples, mixed stereo
-            and monocular sequences, a depth PNG that is not 16-bit, or a
-            missing mask (naming the first missing file).
+            and monocular sequences, a depth PNG that is not 16-bit (or, TUM
+            RGB-D, not of the images' size), or a missing mask (naming the
+            first missing file).
     """
     data = config.data
     dataset = Path(dataset).resolve()
@@ -189,9 +191,11 @@ def _check_depth_headers(readers: dict[str, SequenceReader], samples: Sequence[S
     """Every depth PNG a sample reads is a 16-bit single-channel PNG (headers only)."""
     for s in samples:
         src = readers[s.sequence].source
-        for table in (src.sparse_depth, src.gt_depth):
-            if s.frame_id in table:
-                check_depth_png_header(table[s.frame_id])
+        if s.frame_id in src.sparse_depth:
+            check_depth_png_header(src.sparse_depth[s.frame_id])
+        if s.frame_id in src.gt_depth:
+            registered = src.source_hw if src.gt_depth_units is not None else None  # TUM RGB-D: the images' size
+            check_depth_png_header(src.gt_depth[s.frame_id], registered)
 
 
 def shard_inputs(reader: SequenceReader, frame_id: int, layout: ShardLayout, masks: Optional[Path]) -> list[Path]:
@@ -220,6 +224,8 @@ def shard_key(base: dict, chunk, readers: dict, layout: ShardLayout, masks: Opti
         for f in [s.frame_id] + [s.frame_id + o for o in layout.frame_offsets]:
             digest.update(reader.pose(f).tobytes())
         digest.update(reader.intrinsics.tobytes())
+        if reader.source.response is not None:  # TUM-Mono: pixels go through it (pcalib.txt)
+            digest.update(reader.source.response.tobytes())
         if layout.stereo:
             digest.update(reader.stereo_transform.tobytes())
     return digest.hexdigest()
