@@ -16,8 +16,8 @@ DOCS = Path(__file__).resolve().parent
 if str(DOCS.parent) not in sys.path:
     sys.path.insert(0, str(DOCS.parent))
 
+from base.config import markdown_reference  # noqa: E402
 from datagen.config import PipelineConfig  # noqa: E402
-from monorec.config import markdown_reference  # noqa: E402
 from monorec.training.config import TrainConfig  # noqa: E402
 
 # (file, marker, schema): the table sits between <!-- marker:start --> and <!-- marker:end -->.

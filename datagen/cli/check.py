@@ -68,7 +68,7 @@ def depth_sources(data: DataConfig) -> tuple[str, str]:
 def format_decoded(decoded: DecodedFiles, convert_grey: bool, grey_layout: bool = False) -> str:
     """The ``decoded`` line of a sequence's summary (``grey_layout``: the layout's images are grey)."""
     if grey_layout:
-        colour = "grey or RGB (grey repeated to 3 channels: the layout's images are grey)"
+        colour = "grey or RGB, grey repeated to 3 channels"
     elif convert_grey:
         colour = "RGB or grey (converted: data.convert_grey)"
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from base import CommandError
@@ -20,7 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="write each sample's predicted depth (and mask) as .npy and PNG",
         description="Runs the checkpoint's model on every shard sample and writes OUT/<seq>/<frame>_depth.npy "
         "(H x W float32, metres), <frame>_depth.png (colour-mapped inverse depth) and, for full models, "
-        "<frame>_mask.npy (moving-object probability) and <frame>_mask.png.",
+        "<frame>_mask.npy (moving-object probability) and <frame>_mask.png. Monocular shards (no stereo frame) "
+        "and shards without depth targets work: predictions need neither.",
     )
     add_checkpoint_options(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -40,7 +42,9 @@ def run(args: argparse.Namespace) -> int:
     from monorec.evaluation import predict
 
     model = load_model(args)
-    dataset = ShardDataset(args.shards, return_stereo=False, return_mvobj_mask=False, target="gt", images="uint8")
+    with warnings.catch_warnings():  # predictions read no target: shards without depth (TUM-Mono) are fine here
+        warnings.filterwarnings("ignore", message=".*the shards hold no .*depth", category=UserWarning)
+        dataset = ShardDataset(args.shards, return_stereo=False, return_mvobj_mask=False, target="gt", images="uint8")
     written = 0
     try:
         for p in predict(model, dataset, args.batch_size, loader_workers(args)):

@@ -29,7 +29,7 @@ def test_defaults_are_the_papers_values():
     assert cfg.data.target_size == (256, 512)
 
 
-@pytest.mark.parametrize("name", ["paper.yaml", "classical.yaml", "demo.yaml"])
+@pytest.mark.parametrize("name", ["paper.yaml", "classical.yaml", "demo.yaml", "tum-rgbd.yaml", "tum-mono.yaml"])
 def test_shipped_configs_load(name):
     cfg = load_pipeline_config(CONFIGS / name)
     assert isinstance(cfg, PipelineConfig)
@@ -47,6 +47,15 @@ def test_shipped_backends():
     )
     demo = load_pipeline_config(CONFIGS / "demo.yaml")
     assert demo.moving == classical.moving and demo.perceptual == classical.perceptual
+
+
+def test_tum_configs_set_the_layout_and_the_official_size():
+    rgbd = load_pipeline_config(CONFIGS / "tum-rgbd.yaml").data
+    assert (rgbd.layout, rgbd.target_size) == ("tum-rgbd", (480, 640))
+    assert rgbd.tum_rgbd.intrinsics == (535.4, 539.2, 320.1, 247.6)
+    assert (rgbd.tum_rgbd.depth_factor, rgbd.tum_rgbd.depth_correction) == (5000.0, 1.035)
+    mono = load_pipeline_config(CONFIGS / "tum-mono.yaml").data
+    assert (mono.layout, mono.target_size, mono.tum_mono.pose_scale) == ("tum-mono", (480, 640), 1.0)
 
 
 def test_config_is_frozen():

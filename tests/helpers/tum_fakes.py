@@ -92,11 +92,16 @@ def textured(rng: np.random.Generator, hw: tuple[int, int], channels: int = 3) -
     return image if channels == 3 else image[..., 0]
 
 
-def tum_rgbd_scene(seq: Path, frames: int = 8, hw: tuple[int, int] = (96, 128), seed: int = 0) -> Path:
-    """A textured TUM RGB-D sequence: images at 30 Hz, depth 4 ms later (2 m, a border unknown), poses at 100 Hz."""
+def tum_rgbd_scene(
+    seq: Path, frames: int = 8, hw: tuple[int, int] = (96, 128), seed: int = 0, depth_m: float = 2.0
+) -> Path:
+    """A textured TUM RGB-D sequence: images at 30 Hz, depth 4 ms later (a border unknown), poses at 100 Hz.
+
+    ``depth_m`` 0 writes depth PNGs without a single known pixel.
+    """
     rng = np.random.default_rng(seed)
     times = [10.0 + i / 30 for i in range(frames)]
-    depth = np.full(hw, round(2.0 * 5000 / 1.035), np.uint16)
+    depth = np.full(hw, round(depth_m * 5000 / 1.035), np.uint16)
     depth[:4], depth[:, :4] = 0, 0
     poses = [(10.0 + k / 100, 0.01 * k, 0.0, 0.0, *IDENTITY_Q) for k in range(-2, frames * 4)]
     return write_tum_rgbd(
