@@ -7,9 +7,11 @@ from datagen.readers.crop_resize import compute_crop_box
 from datagen.readers.depth_targets import (
     decode_dvso,
     decode_lidar,
+    decode_tum_depth,
     dvso_inverse_depth,
     encode_dvso,
     encode_lidar,
+    encode_tum_depth,
     lidar_inverse_depth,
 )
 
@@ -70,3 +72,11 @@ def test_dvso_encoding_round_trips_inverse_depth():
     back = decode_dvso(v.astype(np.float64), fx, width)
     step = width / (0.54 * fx * 65535)  # one code in inverse depth
     assert np.all(np.abs(back - inv) <= step / 2 + 1e-12)
+
+
+def test_tum_depth_encoding_is_depth_times_5000_over_1035():
+    values = encode_tum_depth(np.array([1.035, 2.07, 0.0, -1.0, 20.0]))
+    assert values.tolist() == [5000, 10000, 0, 0, 0]  # 20 m needs 96618 > 65535: unknown
+    inv = decode_tum_depth(np.array([5000.0, 10000.0]))
+    assert np.allclose(inv, [1 / 1.035, 1 / 2.07])
+    assert np.allclose(decode_tum_depth(np.array([5000.0]), metres_per_value=1 / 5000), [1.0])  # no correction

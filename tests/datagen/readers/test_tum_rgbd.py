@@ -11,7 +11,9 @@ import math
 import numpy as np
 import pytest
 from helpers.tum_fakes import IDENTITY_Q, write_tum_rgbd
+from PIL import Image
 
+from datagen.cli import main
 from datagen.config import load_pipeline_config
 from datagen.errors import DatasetError
 from datagen.readers import open_sequence
@@ -160,3 +162,12 @@ def test_bad_files_name_file_and_line(dataset, breakage, message):
     with pytest.raises(DatasetError) as exc:
         open_sequence(dataset, SEQ, data_config())
     assert message in str(exc.value)
+
+
+def test_check_refuses_a_depth_png_of_another_size(dataset, capsys):
+    bad = dataset / SEQ / "depth" / "10.013000.png"
+    Image.fromarray(np.zeros((24, 32), np.uint16)).save(bad)
+    argv = ["check", "--dataset", str(dataset), "--sequences", SEQ, "--set", "data.layout=tum-rgbd"]
+    assert main(argv + ["--set", "data.target_size=[32,64]"]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: depth PNG is 32x24, the colour images are 64x48" in err

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from helpers.fakes import write_kitti
 from helpers.shard_fakes import fake_dataset, write_masks
+from helpers.tum_fakes import tum_mono_scene, tum_rgbd_scene
 from PIL import Image
 
 from datagen.config import load_pipeline_config
@@ -64,3 +65,17 @@ def test_shard_keys_follow_samples_and_inputs(tmp_path):
     b = plan_build(root, ["00"], cfg, tmp_path / "out", None)
     assert len(b.tasks) == 3 and [len(t.samples) for t in b.tasks] == [2, 2, 2]
     assert a.tasks[2].key != b.tasks[2].key
+
+
+def test_tum_layouts_plan_monocular_shards_and_key_the_response(tmp_path):
+    tum_rgbd_scene(tmp_path / "rgbd" / "fr3", frames=4, hw=(48, 64))
+    plan = plan_build(
+        tmp_path / "rgbd", ["fr3"], load_pipeline_config(None, [*TINY, "data.layout=tum-rgbd"]), tmp_path / "o", None
+    )
+    assert not plan.layout.stereo and plan.layout.gt_depth and not plan.layout.sparse_depth
+    tum_mono_scene(tmp_path / "mono" / "seq", frames=5, hw=(48, 64))
+    cfg = load_pipeline_config(None, [*TINY, "data.layout=tum-mono"])
+    keys = [t.key for t in plan_build(tmp_path / "mono", ["seq"], cfg, tmp_path / "o", None).tasks]
+    pcalib = tmp_path / "mono" / "seq" / "pcalib.txt"
+    pcalib.write_text(" ".join(str(float(j)) for j in range(256)))  # another response: other pixels
+    assert [t.key for t in plan_build(tmp_path / "mono", ["seq"], cfg, tmp_path / "o", None).tasks] != keys
