@@ -7,8 +7,9 @@
 #   datagen build-shards --config configs/paper.yaml --dataset KITTI --sequences official-val --no-masks --out shards/val
 #   monorec train --config configs/train/depth_bootstrap.yaml --shards shards/train --val-shards shards/val --out runs/depth_bootstrap
 stage: depth_bootstrap
-init_from: null                  # fresh DepthModule (ResNet-18: model.pretrained_resnet)
+init_from: null                  # fresh DepthModule; the ResNet-18 from model.pretrained_resnet
 model:
+  pretrained_resnet: imagenet    # torchvision's ImageNet ResNet-18 (the paper's; torch's hub cache, fetched once)
   augmentation: depth            # random flips of keyframe and cost volume
   freeze: []                     # the ResNet stays frozen (model.freeze_resnet)
 data:
