@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base import CommandError, write_bytes_atomic
+from base import CommandError
 from datagen.cli.common import SequenceNames
 from datagen.masks.evaluation import GroundTruthError, evaluate_masks, format_table
-from datagen.masks.outputs import canonical_json
+from datagen.out.evaluation_file import write_evaluation
 from datagen.readers.sequence_sets import describe_sequence_sets
 
 
@@ -57,6 +57,6 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     print(format_table(result))
     if args.json is not None:
-        write_bytes_atomic(args.json, canonical_json(result.to_json()).encode())
+        write_evaluation(args.json, result.to_json())
         print(f"figures written to {args.json}")
     return 0
