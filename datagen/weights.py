@@ -15,29 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from datagen.config import InstancesConfig, PerceptualConfig
-from monorec import (
-    MASKRCNN_COCO,
-    VGG16_IMAGENET,
-    WeightsError,
-    WeightsSpec,
-    hub_checkpoint_dir,
-    load_into,
-    load_state_dict,
-    resolve_weights,
-)
-
-# The names the stages and tests import from here (the pipeline's view of the resolver).
-__all__ = [
-    "MASKRCNN_COCO",
-    "VGG16_IMAGENET",
-    "WeightsError",
-    "WeightsSpec",
-    "check_weights",
-    "hub_checkpoint_dir",
-    "load_into",
-    "load_state_dict",
-    "resolve_weights",
-]
+from monorec import MASKRCNN_COCO, VGG16_IMAGENET, resolve_weights
 
 
 def check_weights(instances: InstancesConfig, perceptual: PerceptualConfig, offline: bool = False) -> dict[str, Path]:

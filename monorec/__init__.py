@@ -43,7 +43,6 @@ _EXPORTS = {
     "MASKRCNN_COCO": "monorec.weights",
     "VGG16_IMAGENET": "monorec.weights",
     "WeightsError": "monorec.weights",
-    "WeightsSpec": "monorec.weights",
     "hub_checkpoint_dir": "monorec.weights",
     "load_into": "monorec.weights",
     "load_state_dict": "monorec.weights",

@@ -318,6 +318,19 @@ def test_every_class_named_error_is_an_exception():
     assert not bad
 
 
+def test_only_packages_declare_all():
+    # A plain module's names are imported from where they are defined; re-exports belong to packages.
+    bad = sorted(
+        name
+        for name, tree in TREES.items()
+        if MODULES[name].name != "__init__.py"
+        for node in tree.body
+        if isinstance(node, (ast.Assign, ast.AnnAssign))
+        and any(isinstance(t, ast.Name) and t.id == "__all__" for t in getattr(node, "targets", [node.target]))
+    )
+    assert not bad
+
+
 def test_no_product_module_is_named_like_a_test():
     bad = [str(path) for path in MODULES.values() if re.fullmatch(r"test_.*\.py|.*_test\.py", path.name)]
     assert not bad

@@ -58,7 +58,7 @@ def check_models(config: PipelineConfig) -> list[str]:
     """
     warnings: list[str] = []
     if config.instances.backend == "maskrcnn" or config.perceptual.backend == "vgg16":
-        from datagen.weights import MASKRCNN_COCO, VGG16_IMAGENET, resolve_weights  # torch: only when needed
+        from monorec import MASKRCNN_COCO, VGG16_IMAGENET, resolve_weights  # torch: only when needed
     if config.instances.backend == "maskrcnn":
         if config.instances.maskrcnn.random_weights:
             warnings.append(RANDOM_WEIGHTS_WARNING.format(what="Mask R-CNN", key="instances.maskrcnn.random_weights"))

@@ -56,7 +56,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 from datagen.config import PipelineConfig
-from datagen.masks.export import EXPORT_STAGE, INDEX_STAGE, backends, compute_export, compute_index, thresholds
+from datagen.masks.export import EXPORT_STAGE, INDEX_STAGE, compute_export, compute_index
 from datagen.masks.far_frames import far_files, far_ids, read_far_views
 from datagen.masks.stage_results import (
     load_decision,
@@ -78,7 +78,6 @@ from datagen.threads import run_threads
 from monorec import frame_offsets
 from workflows import SEQUENCE_SCOPE, StageInput, StageSpec
 
-__all__ = ["STAGES", "backends", "mask_specs", "plan_frames", "thresholds"]
 STAGES = ("instances", "depth", "moving", "match", EXPORT_STAGE, INDEX_STAGE)
 NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of temporal frames
 STAGE_VERSION = "1"

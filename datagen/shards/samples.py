@@ -17,10 +17,8 @@ import numpy as np
 from datagen.readers import SequenceReader
 from datagen.shards.layout import ShardLayout
 from datagen.shards.masks import read_sample_mask
-from monorec import image_crc32, sample_checksum
+from monorec import image_crc32
 from monorec import shard_format as contract
-
-__all__ = ["SampleKey", "build_sample", "cast_to_layout", "plan_samples", "sample_checksum", "sample_keyframes"]
 
 
 @dataclass(frozen=True)

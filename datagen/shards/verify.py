@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 
 from base import sha256_file
-from datagen.shards.samples import sample_checksum
+from monorec import sample_checksum
 from monorec import shard_format as contract
 
 

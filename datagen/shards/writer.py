@@ -18,7 +18,7 @@ import numpy as np
 from base import atomic_path, sha256_file
 from datagen.shards.h5_write import create_h5
 from datagen.shards.layout import CHECKSUM_DTYPE, ShardLayout
-from datagen.shards.samples import sample_checksum
+from monorec import sample_checksum
 from monorec import shard_format as contract
 
 

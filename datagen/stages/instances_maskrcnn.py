@@ -1,7 +1,7 @@
 """Instances stage, ``maskrcnn`` backend: torchvision Mask R-CNN (ResNet-50 FPN, COCO).
 
 The model is built with ``weights=None, weights_backbone=None`` (nothing is
-ever downloaded) and loaded from the file :func:`datagen.weights.resolve_weights`
+ever downloaded) and loaded from the file :func:`monorec.weights.resolve_weights`
 found. Only movable COCO classes, chosen by name, are kept.
 """
 
@@ -16,7 +16,7 @@ from torchvision.models.detection import MaskRCNN_ResNet50_FPN_Weights, maskrcnn
 
 from datagen.config import InstancesConfig
 from datagen.stages.types import Instances
-from datagen.weights import MASKRCNN_COCO, load_into, load_state_dict, resolve_weights
+from monorec import MASKRCNN_COCO, load_into, load_state_dict, resolve_weights
 
 # COCO category names indexed by the model's label ids (0 = background, "N/A"
 # for ids COCO leaves unused); part of torchvision's metadata, no download.
@@ -64,7 +64,7 @@ class MaskRCNNInstances:
         detections_per_image: detections kept per image, all classes, best
             first, before the class filter (torchvision's ``box_detections_per_img``).
         weights: the COCO weights file; ``None`` resolves it from torch's hub
-            cache (:func:`datagen.weights.resolve_weights`).
+            cache (:func:`monorec.weights.resolve_weights`).
         device: where the model runs (``"cpu"``, ``"cuda"``, ``torch.device``).
         random_weights: build with randomly initialised weights and load no
             file. For plumbing tests and speed benchmarks only: the detections

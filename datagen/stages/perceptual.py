@@ -37,8 +37,7 @@ import torch.nn.functional as F
 from torchvision.models import vgg as tv_vgg
 
 from datagen.config import PerceptualConfig
-from datagen.weights import VGG16_IMAGENET, load_into, load_state_dict, resolve_weights
-from monorec import ssim_error
+from monorec import VGG16_IMAGENET, load_into, load_state_dict, resolve_weights, ssim_error
 
 # torchvision's ImageNet normalisation (VGG16_Weights.IMAGENET1K_V1.transforms()).
 IMAGENET_MEAN = (0.485, 0.456, 0.406)

@@ -10,11 +10,11 @@ from torchvision.models.detection import MaskRCNN_ResNet50_FPN_Weights
 from base.cli import EXIT_BAD_INPUT, CommandError, run_guarded
 from datagen.cli.common import BAD_INPUT
 from datagen.config import load_pipeline_config
-from datagen.weights import (
+from datagen.weights import check_weights
+from monorec import (
     MASKRCNN_COCO,
     VGG16_IMAGENET,
     WeightsError,
-    check_weights,
     hub_checkpoint_dir,
     load_into,
     load_state_dict,

@@ -10,8 +10,9 @@ from helpers.shard_fakes import fake_dataset, write_masks
 from datagen.config import load_pipeline_config
 from datagen.readers import open_sequence
 from datagen.shards.layout import ShardLayout
-from datagen.shards.samples import SampleKey, build_sample, plan_samples, sample_checksum, sample_keyframes
+from datagen.shards.samples import SampleKey, build_sample, plan_samples, sample_keyframes
 from monorec import data as contract
+from monorec import sample_checksum
 
 TINY = ["data.target_size=[32,64]"]
 

@@ -10,9 +10,10 @@ import pytest
 
 from base.files import sha256_file
 from datagen.shards.layout import ShardLayout
-from datagen.shards.samples import cast_to_layout, sample_checksum
+from datagen.shards.samples import cast_to_layout
 from datagen.shards.writer import write_shard
 from monorec import data as contract
+from monorec import sample_checksum
 
 LAYOUT = ShardLayout((8, 16), (-1, 1), 1, stereo=True, masks=True, sparse_depth=False, gt_depth=True)
 

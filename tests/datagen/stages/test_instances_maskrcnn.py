@@ -6,7 +6,7 @@ import torch
 
 from datagen.config import load_pipeline_config
 from datagen.stages.instances_maskrcnn import COCO_CATEGORIES, MaskRCNNInstances, coco_category_ids
-from datagen.weights import WeightsError
+from monorec import WeightsError
 
 # A small internal size, below the test images: the masks are scaled back up to them.
 TINY = dict(min_size=32, max_size=64)

@@ -9,7 +9,7 @@ from datagen.stages.perceptual import (
     VGGPerceptual,
     build_perceptual,
 )
-from datagen.weights import WeightsError
+from monorec import WeightsError
 from monorec.ssim import ssim_error
 
 H, W = 32, 64
