@@ -339,6 +339,29 @@ def test_no_product_module_is_named_like_a_test():
     assert not bad
 
 
+def _design_layout() -> set[str]:
+    """Module paths in docs/design.md's layout block: a ``pkg/`` line opens a package, indented lines name files."""
+    text = (ROOT / "docs" / "design.md").read_text()
+    block = text.split("## Layout and dependencies", 1)[1].split("```", 2)[1]
+    listed, package = set(), None
+    for line in block.splitlines():
+        if not line.strip():
+            continue
+        if not line.startswith(" "):
+            head = line.split()[0]
+            package = head.rstrip("/") if head.rstrip("/") in PACKAGES else None
+        elif package is not None:
+            listed.add(f"{package}/{line.split()[0]}")
+    return listed
+
+
+def test_design_lists_every_module_of_the_packages():
+    modules = {str(p.relative_to(ROOT)) for p in MODULES.values() if p.name != "__init__.py"}
+    listed = _design_layout()
+    assert not modules - listed, "modules missing from docs/design.md's layout"
+    assert not listed - modules, "docs/design.md lists modules that do not exist"
+
+
 CITED = re.compile(
     r"(?<![\w./-])((?:docs|configs|benchmarks|tests|base|monorec|datagen|workflows)/[\w./-]+\.(?:md|py|yaml))"
 )
