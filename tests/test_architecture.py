@@ -4,10 +4,11 @@
 * The layers point one way: ``datagen`` -> {``workflows``, ``monorec``} -> ``base``: ``base``
   imports no project package, ``monorec`` neither ``datagen`` nor ``workflows``, ``workflows``
   neither ``datagen`` nor ``monorec``.
-* No module of the packages over 450 lines; ``os.replace`` in one module only.
+* No module of the packages over 450 lines, no function over 80; ``os.replace`` in one module only.
 * Another package is imported only through its top level, by the names its ``__all__``
   lists; each top-level ``__all__`` is exactly what code outside the package imports from it.
-* No public class name defined in two modules.
+* No public class name defined in two modules, and no module-level alias named like a class.
+* Every file name under OUT (the ``build-masks`` output folder) is spelled in one module, ``datagen.out.names``.
 * Files cited in code and docs exist in the repository.
 """
 
@@ -25,6 +26,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("base", "monorec", "datagen", "workflows")
 MAX_LINES = 450
+MAX_FUNCTION_LINES = 80  # from the def line to the last, docstring included
 
 
 def _modules() -> dict[str, Path]:
@@ -180,6 +182,17 @@ def test_no_module_over_the_line_limit():
     assert not long
 
 
+def test_no_function_over_the_line_limit():
+    long = sorted(
+        (name, node.name, node.end_lineno - node.lineno + 1)
+        for name, tree in TREES.items()
+        for node in ast.walk(tree)
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+        and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
+    )
+    assert not long
+
+
 def test_os_replace_in_one_module():
     users = sorted(
         name
@@ -200,6 +213,58 @@ def test_no_public_class_defined_twice():
             if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
                 where[node.name].append(name)
     assert not {cls: mods for cls, mods in where.items() if len(mods) > 1}
+
+
+def test_no_alias_shares_a_class_name():
+    classes = {node.name for tree in TREES.values() for node in tree.body if isinstance(node, ast.ClassDef)}
+    bad = sorted(
+        (name, target.id)
+        for name, tree in TREES.items()
+        for node in tree.body
+        if isinstance(node, (ast.Assign, ast.AnnAssign))
+        for target in (node.targets if isinstance(node, ast.Assign) else [node.target])
+        if isinstance(target, ast.Name) and target.id in classes
+    )
+    assert not bad
+
+
+OUT_NAMES_MODULE = "datagen.out.names"
+# Names only OUT has: no string of any product package spells them outside OUT_NAMES_MODULE.
+OUT_ONLY_NAMES = (
+    "summary.json",
+    "record.json",
+    "report.html",
+    "pointcloud.json",
+    "evaluation.json",
+    "run-config.yaml",
+    "index_mask.json",
+)
+# Names OUT shares with other layers: the engine's default report name (workflows), the official sample key and
+# shard dataset (monorec); datagen spells them only in OUT_NAMES_MODULE.
+OUT_SHARED_NAMES = ("run-report.json", "mvobj_mask", "mvobj_ignore")
+
+
+def _strings(tree: ast.AST) -> list[tuple[int, str]]:
+    """``(line, text)`` of every string constant but docstrings (and other bare string statements)."""
+    bare = {id(node.value) for node in ast.walk(tree) if isinstance(node, ast.Expr)}
+    return [
+        (node.lineno, node.value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in bare
+    ]
+
+
+def test_out_file_names_are_spelled_in_one_module():
+    names = importlib.import_module(OUT_NAMES_MODULE)
+    spelled = {v for k, v in vars(names).items() if k.isupper() and isinstance(v, str)}
+    assert set(OUT_ONLY_NAMES + OUT_SHARED_NAMES) <= spelled
+    bad = []
+    for module, tree in TREES.items():
+        if module == OUT_NAMES_MODULE:
+            continue
+        checked = OUT_ONLY_NAMES + (OUT_SHARED_NAMES if _package(module) == "datagen" else ())
+        bad += [(module, line, text) for line, text in _strings(tree) for name in checked if name in text]
+    assert not bad
 
 
 @pytest.mark.parametrize("function", ["run_guarded", "describe_os_error", "mask_figures", "pixel_counts"])
@@ -253,9 +318,48 @@ def test_every_class_named_error_is_an_exception():
     assert not bad
 
 
+def test_only_packages_declare_all():
+    # A plain module's names are imported from where they are defined; re-exports belong to packages.
+    bad = sorted(
+        name
+        for name, tree in TREES.items()
+        if MODULES[name].name != "__init__.py"
+        for node in tree.body
+        if isinstance(node, (ast.Assign, ast.AnnAssign))
+        and any(
+            isinstance(t, ast.Name) and t.id == "__all__"
+            for t in (node.targets if isinstance(node, ast.Assign) else [node.target])
+        )
+    )
+    assert not bad
+
+
 def test_no_product_module_is_named_like_a_test():
     bad = [str(path) for path in MODULES.values() if re.fullmatch(r"test_.*\.py|.*_test\.py", path.name)]
     assert not bad
+
+
+def _design_layout() -> set[str]:
+    """Module paths in docs/design.md's layout block: a ``pkg/`` line opens a package, indented lines name files."""
+    text = (ROOT / "docs" / "design.md").read_text()
+    block = text.split("## Layout and dependencies", 1)[1].split("```", 2)[1]
+    listed, package = set(), None
+    for line in block.splitlines():
+        if not line.strip():
+            continue
+        if not line.startswith(" "):
+            head = line.split()[0]
+            package = head.rstrip("/") if head.rstrip("/") in PACKAGES else None
+        elif package is not None:
+            listed.add(f"{package}/{line.split()[0]}")
+    return listed
+
+
+def test_design_lists_every_module_of_the_packages():
+    modules = {str(p.relative_to(ROOT)) for p in MODULES.values() if p.name != "__init__.py"}
+    listed = _design_layout()
+    assert not modules - listed, "modules missing from docs/design.md's layout"
+    assert not listed - modules, "docs/design.md lists modules that do not exist"
 
 
 CITED = re.compile(
@@ -276,3 +380,100 @@ def test_cited_files_exist(folder):
             f"{path.relative_to(ROOT)}: {m}" for m in CITED.findall(text) if not (ROOT / m.rstrip(".")).exists()
         ]
     assert not missing
+
+
+# ---------------------------------------------------------------- benchmarks/ (issue 20, item 7)
+
+BENCHMARKS = ROOT / "benchmarks"
+OFFICIAL_BASELINE = "official_baseline"  # the official algorithm re-implemented: the reference, not product code
+PATH_EDITORS = {"addsitedir"}  # site.addsitedir puts a folder on sys.path too
+
+
+def _is_sys_path(node: ast.AST) -> bool:
+    return (
+        isinstance(node, ast.Attribute)
+        and node.attr == "path"
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "sys"
+    )
+
+
+def _sys_path_edits(source: str) -> list[int]:
+    """Lines that change ``sys.path``: assignments to it or its items, its methods called, ``from sys import path``."""
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        targets = []
+        if isinstance(node, (ast.Assign, ast.Delete)):
+            targets = node.targets
+        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+            targets = [node.target]
+        if any(_is_sys_path(t) or (isinstance(t, ast.Subscript) and _is_sys_path(t.value)) for t in targets):
+            lines.append(node.lineno)
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            if _is_sys_path(node.func.value) or node.func.attr in PATH_EDITORS:
+                lines.append(node.lineno)
+        elif isinstance(node, ast.ImportFrom) and node.module == "sys" and any(a.name == "path" for a in node.names):
+            lines.append(node.lineno)
+    return lines
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        "import sys\nsys.path.insert(0, 'x')",
+        "import sys\nsys.path.append('x')",
+        "import sys\nsys.path.extend(['x'])",
+        "import sys\nsys.path = ['x']",
+        "import sys\nsys.path[:0] = ['x']",
+        "import sys\nsys.path += ['x']",
+        "import site\nsite.addsitedir('x')",
+        "from sys import path\npath.insert(0, 'x')",
+    ],
+)
+def test_the_sys_path_check_finds_an_edit(source):
+    assert _sys_path_edits(source)
+
+
+def test_the_sys_path_check_passes_reading_it():
+    assert not _sys_path_edits("import sys\nprint(sys.path[0], 'x' in sys.path, list(sys.path))")
+
+
+def test_no_benchmark_edits_sys_path():
+    # Scripts run as `python benchmarks/<script>.py`: benchmarks/ is then first on sys.path, so shared helpers
+    # (benchmarks/common.py) import by name.
+    edits = {
+        str(path.relative_to(ROOT)): lines
+        for path in sorted(BENCHMARKS.rglob("*.py"))
+        if (lines := _sys_path_edits(path.read_text()))
+    }
+    assert not edits
+
+
+def _imported_names(tree: ast.AST) -> set[str]:
+    """Modules imported (``import``, ``from ... import``, ``importlib.import_module("...")``) and names from them."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            names |= {node.module or ""} | {a.name for a in node.names}
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "import_module":
+            names |= {a.value for a in node.args if isinstance(a, ast.Constant) and isinstance(a.value, str)}
+    return names
+
+
+def test_no_benchmark_keeps_a_copy_of_older_product_code():
+    # Older implementations are timed from a git worktree of their commit (benchmarks/common.py,
+    # --baseline-commit / --baseline-code), not from a copy kept under benchmarks/.
+    assert not (BENCHMARKS / "depth_classical_baseline.py").exists()
+    copies = sorted(p.name for p in BENCHMARKS.rglob("*_baseline.py") if p.stem != OFFICIAL_BASELINE)
+    assert not copies
+    imported = {
+        str(path.relative_to(ROOT)): sorted(
+            n
+            for n in _imported_names(ast.parse(path.read_text()))
+            if n.rpartition(".")[2].endswith("_baseline") and n.rpartition(".")[2] != OFFICIAL_BASELINE
+        )
+        for path in sorted(BENCHMARKS.rglob("*.py"))
+    }
+    assert not {file: names for file, names in imported.items() if names}

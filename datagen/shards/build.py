@@ -24,7 +24,7 @@ from typing import Optional, Sequence, TextIO
 
 from base import remove_temp_files, to_plain
 from datagen.config import PipelineConfig
-from datagen.masks.outputs import index_mask_path
+from datagen.out.names import INDEX_MASK_FILE, index_mask_path
 from datagen.run_resources import run_context
 from datagen.shards.layout import ShardLayout
 from datagen.shards.manifest import SampleRecord, build_manifest, write_manifest
@@ -32,17 +32,7 @@ from datagen.shards.pipeline import STAGE, shard_specs, unit_plan
 from datagen.shards.plan import BuildPlan, ShardBuild, plan_build
 from datagen.shards.shard_task import ShardResult, load_result
 from monorec import shard_format as contract
-from workflows import (
-    CANCELLED,
-    COMPUTED,
-    OK_STATES,
-    ClusterOptions,
-    Outcome,
-    RunOptions,
-    RunReport,
-    run_stages,
-    work_dir_lock,
-)
+from workflows import ClusterOptions, Outcome, RunOptions, RunReport, folder_lock, run_stages
 
 
 class ShardBuildError(RuntimeError):
@@ -138,7 +128,7 @@ def run_plan(
     start = time.monotonic() if start is None else start
     config, out = plan.config, plan.out
     out.mkdir(parents=True, exist_ok=True)
-    with work_dir_lock(out):  # one build per shard folder, whatever its work folder
+    with folder_lock(out):  # one build per shard folder, whatever its work folder
         previous = _previous_hashes(out)
         _clean(out, {t.file for t in plan.tasks})
         build = plan.build(force, previous)
@@ -188,12 +178,12 @@ def _results(build: ShardBuild, report: RunReport) -> tuple[list[ShardResult], s
     failures: list[tuple[str, str]] = []
     for task in build.tasks:
         o = outcomes.get(task.index)
-        if o is None or o.status not in OK_STATES or o.path is None:
+        if o is None or not o.ok or o.path is None:
             failures.append((task.file, _why(o)))
             continue
         result = load_result(Path(o.path))
         results.append(result)
-        if o.status == COMPUTED and result.rebuilt:
+        if o.computed and result.rebuilt:
             rebuilt.add(task.file)
     if failures:
         raise ShardBuildError(failures, len(build.tasks), report)
@@ -201,11 +191,9 @@ def _results(build: ShardBuild, report: RunReport) -> tuple[list[ShardResult], s
 
 
 def _why(outcome: Optional[Outcome]) -> str:
-    if outcome is None or outcome.status == CANCELLED:
+    if outcome is None or outcome.cancelled:
         return "not run: the build stopped at the first failure (--fail-fast)"
-    if outcome.error is not None:
-        return f"{outcome.error.type}: {outcome.error.message}"
-    return outcome.reason or outcome.status
+    return outcome.problem or outcome.status
 
 
 def _sequence_entries(plan: BuildPlan, records: Sequence[SampleRecord]) -> list[dict]:
@@ -215,7 +203,7 @@ def _sequence_entries(plan: BuildPlan, records: Sequence[SampleRecord]) -> list[
         mine = [r for r in records if r.sequence == reader.name]
         flags = None
         if plan.masks is not None:
-            flags = "index_mask.json" if index_mask_path(plan.masks, reader.name).is_file() else "mask non-empty"
+            flags = INDEX_MASK_FILE if index_mask_path(plan.masks, reader.name).is_file() else "mask non-empty"
         entries.append(
             {
                 "name": reader.name,

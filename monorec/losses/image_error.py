@@ -104,7 +104,7 @@ def ssim_error_against(x: torch.Tensor, ref: SsimReference) -> torch.Tensor:
     return (1 - ssim).clamp(0, 1) / 2
 
 
-class PhotometricError(torch.autograd.Function):
+class PhotometricErrorFunction(torch.autograd.Function):
     """``photometric_error_against(x, ref, w)`` as one autograd node with the gradient for ``x`` by hand.
 
     The forward pass is :func:`ssim_error_against` and the L1 term operation
@@ -200,7 +200,7 @@ def photometric_error_against(
 ) -> torch.Tensor:
     """:func:`photometric_error` against a precomputed reference; (..., 1, H, W).
 
-    Computed by :class:`PhotometricError` (the values of :func:`ssim_error_against`
+    Computed by :class:`PhotometricErrorFunction` (the values of :func:`ssim_error_against`
     and the L1 term, bit for bit, and an analytic gradient for ``x``; its
     temporaries in ``buffers`` if given) unless the reference itself needs a
     gradient.
@@ -209,7 +209,7 @@ def photometric_error_against(
         ssim = ssim_error_against(x, ref).mean(-3, keepdim=True)
         l1 = (x - ref.y).abs().mean(-3, keepdim=True)
         return ssim_weight * ssim + (1 - ssim_weight) * l1
-    return PhotometricError.apply(x, ref, ssim_weight, buffers)
+    return PhotometricErrorFunction.apply(x, ref, ssim_weight, buffers)
 
 
 def photometric_error(x: torch.Tensor, y: torch.Tensor, ssim_weight: float) -> torch.Tensor:
