@@ -39,6 +39,7 @@ from typing import Callable, Optional
 import common
 import torch
 
+from monorec.training import config as train_config
 from monorec.training.config import TRAIN_STAGES, load_train_config
 from monorec.training.schedule import build_optimizer
 from monorec.training.stages import STAGES
@@ -96,11 +97,14 @@ def stage_step(
     It returns the step's (wall, CPU) seconds; CPU time (all threads) is the
     steadier on a shared machine.
     """
+    # A random encoder: the step's work is the same as with ImageNet weights, and nothing is downloaded.
+    random_encoder = getattr(train_config, "RANDOM_ENCODER", "null")  # f473c1c: null meant a random one
     cfg = load_train_config(
         None,
         [
             f"stage={stage}",
             "model.augmentation=none",
+            f"model.pretrained_resnet={random_encoder}",
             *(["model.freeze=[depth]"] if stage.startswith("mask") else []),
             *(["model.freeze=[mask]"] if stage == "depth_refinement" else []),
         ],
