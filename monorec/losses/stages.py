@@ -18,7 +18,7 @@ import torch.nn.functional as F
 
 from monorec.losses.mask import mask_loss
 from monorec.losses.photometric import Reprojection, stereo_view, temporal_views
-from monorec.losses.smoothness import edge_aware_smoothness, smoothness_map
+from monorec.losses.smoothness import Smoothness
 from monorec.losses.sparse import masked_mean, sparse_depth_errors, sparse_depth_loss
 from monorec.training.config import LossConfig
 
@@ -59,12 +59,13 @@ def depth_bootstrap_loss(
     """
     size, terms = target.shape[-2:], {}
     views = Reprojection(sample, _self_views(sample, w), ssim_weight=w.ssim_weight, automask=w.automask)
+    smoothness = Smoothness(sample["keyframe"])
     total = target.new_zeros(())
     for s, pred in enumerate(inv_depths):
         d = upsample(pred.float(), size, w.upsample)
         photo = masked_mean(*views.min_error(d))
         sparse = sparse_depth_loss(d, target)
-        smooth = edge_aware_smoothness(d, sample["keyframe"])
+        smooth = smoothness.mean(d)
         total = total + photo + w.sparse_weight * sparse + _beta(w, s) * smooth
         _add(terms, photometric=photo, sparse=sparse, smoothness=smooth)
     terms["loss"] = total
@@ -134,6 +135,7 @@ def mask_refinement_loss(
     stereo = Reprojection(
         sample, [stereo_view(sample)], ssim_weight=w.ssim_weight, automask=False, border=w.stereo_border
     )
+    smoothness = Smoothness(sample["keyframe"])
     total = target.new_zeros(())
     for s, (pred_t, pred_s) in enumerate(zip(temporal, static)):
         d_t = upsample(pred_t.detach().float(), size, w.upsample)
@@ -146,8 +148,7 @@ def mask_refinement_loss(
         err_t, known = sparse_depth_errors(d_t, target)
         err_s, _ = sparse_depth_errors(d_s, target)
         sparse = masked_mean(err_t * (1 - m), known) + masked_mean(err_s * m, known)
-        keyframe = sample["keyframe"]
-        smooth = (smoothness_map(d_t, keyframe) * (1 - m) + smoothness_map(d_s, keyframe) * m).mean()
+        smooth = (smoothness.map(d_t) * (1 - m) + smoothness.map(d_s) * m).mean()
         total = total + photo + w.sparse_weight * sparse + _beta(w, s) * smooth
         _add(terms, photometric=photo, sparse=sparse, smoothness=smooth)
     bce = mask_loss(mask, sample["mvobj_mask"], moving_pixel_ratio, ignore_mask(sample, "mvobj_ignore", w))
@@ -193,6 +194,7 @@ def depth_refinement_loss(
     views = temporal_views(sample) + [stereo_view(sample)]
     outside = slice(0, len(_self_views(sample, w)))
     warps = Reprojection(sample, views, ssim_weight=w.ssim_weight, automask=w.automask, border=w.stereo_border)
+    smoothness = Smoothness(sample["keyframe"])
     total = target.new_zeros(())
     for s, (pred, prior) in enumerate(zip(inv_depths, static)):
         d = upsample(pred.float(), size, w.upsample)
@@ -204,7 +206,7 @@ def depth_refinement_loss(
         err, known = sparse_depth_errors(d, target)
         sparse = (1 - r) * masked_mean(err, known & ~moving)
         stereo_prior = r * masked_mean((d - d_s).abs(), moving)
-        smooth = edge_aware_smoothness(d, sample["keyframe"])
+        smooth = smoothness.mean(d)
         total = total + photo + w.sparse_weight * sparse + w.stereo_prior_weight * stereo_prior + _beta(w, s) * smooth
         _add(terms, photometric=photo, sparse=sparse, stereo_prior=stereo_prior, smoothness=smooth)
     terms["loss"] = total

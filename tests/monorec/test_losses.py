@@ -28,6 +28,7 @@ from monorec.losses import (
     temporal_views,
 )
 from monorec.losses.image_error import GAUSSIAN_3X3
+from monorec.losses.smoothness import Smoothness
 from monorec.losses.stages import ignore_mask
 from monorec.ssim import C1, C2
 from monorec.training.config import LossConfig
@@ -158,6 +159,22 @@ def test_smoothness_is_scale_free():
     inv = torch.rand(1, 1, 6, 7, generator=torch.Generator().manual_seed(1)) + 0.1
     image = torch.rand(1, 3, 6, 7, generator=torch.Generator().manual_seed(2))
     assert edge_aware_smoothness(3 * inv, image).item() == pytest.approx(edge_aware_smoothness(inv, image).item())
+
+
+def test_smoothness_of_one_keyframe_is_the_functions_values_and_gradient():
+    g = torch.Generator().manual_seed(3)
+    image = torch.rand(2, 3, 9, 11, generator=g)
+    smoothness = Smoothness(image)
+    for scale in (1.0, 0.25):
+        inv = (scale * torch.rand(2, 1, 9, 11, generator=g) + 0.1).requires_grad_()
+        mine = inv.detach().clone().requires_grad_()
+        expected = edge_aware_smoothness(inv, image)
+        got = smoothness.mean(mine)
+        assert torch.equal(got, expected)  # the same operations: bit for bit
+        (expected * 3).backward()
+        (got * 3).backward()
+        torch.testing.assert_close(mine.grad, inv.grad, rtol=1e-5, atol=1e-8)  # another summation order
+        assert torch.equal(smoothness.map(inv.detach()), smoothness_map(inv.detach(), image))
 
 
 # ------------------------------------------------------------------------ mask
