@@ -1,5 +1,6 @@
 """The base layer every package of the project may import: atomic files and checksums, the typed config
-loader and hashing, progress display, and command-line plumbing (exit codes, errors).
+loader and hashing, progress display, command-line plumbing (exit codes, errors), and child processes
+that die with their parent.
 
 It imports no other package of the project (tests/test_architecture.py checks). ``__all__`` lists what
 other packages import from it; each name is imported on first use (:mod:`base.exports`).
@@ -34,6 +35,9 @@ _EXPORTS = {
     "write_bytes_atomic": "base.files",
     "write_json_atomic": "base.files",
     "write_text_atomic": "base.files",
+    "PARENT_PID_ENV": "base.lifeline",
+    "die_with_parent": "base.lifeline",
+    "parent_pid_from_env": "base.lifeline",
     "BAR_WIDTH": "base.progress",
     "LABEL_WIDTH": "base.progress",
     "LOG_INTERVAL_S": "base.progress",

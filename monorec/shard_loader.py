@@ -22,13 +22,22 @@ the jitter the uninterrupted run drew. The base seed is drawn once per
 iteration from ``generator`` (without one, from torch's global generator, as
 a DataLoader's). NOTE: a sample that one iteration reads twice is jittered
 alike both times.
+
+Workers never outlive the process that started them: each arms
+:func:`base.die_with_parent` as it starts (PDEATHSIG on Linux when the
+loader's first iteration runs on the main thread, else a watchdog), so a
+SIGKILLed trainer leaves no worker behind. With ``timeout``, a worker that
+gives no batch in time (stuck, or stopped by SIGSTOP) is killed and named.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import pickle
 import queue
+import threading
+import time
 import traceback
 import weakref
 from typing import Any, Iterable, Iterator, Optional, Sequence
@@ -38,6 +47,7 @@ import torch
 import torch.multiprocessing  # noqa: F401  (registers the reductions that send storages to workers)
 from torch.utils.data import BatchSampler, RandomSampler, SequentialSampler
 
+from base import die_with_parent
 from monorec.batch_slots import BatchSlot, SlotLayout
 
 PREFETCH = 2  # batches in flight per worker
@@ -63,8 +73,14 @@ def fill_slot(dataset: Any, slot: BatchSlot, indices: Sequence[int], base_seed: 
         dataset.read_into(item, slot.row(r))
 
 
-def _worker(dataset: Any, layout: SlotLayout, tasks, results) -> None:
-    """A worker process: fill the slots the main process names until it sends None."""
+def _worker(dataset: Any, layout: SlotLayout, tasks, results, parent: tuple[int, bool]) -> None:
+    """A worker process: fill the slots the main process names until it sends None.
+
+    ``parent`` is (the main process's pid, whether the thread that started
+    the worker is its main thread): the worker dies with that process
+    (:func:`base.die_with_parent`), not only when it is told to stop.
+    """
+    die_with_parent(*parent)
     torch.set_num_threads(1)
     slots: dict[int, BatchSlot] = {}
     while True:
@@ -104,7 +120,9 @@ class ShardLoader:
         generator: torch generator of the order and the jitter seeds; None =
             torch's global generator.
         drop_last: drop a last batch smaller than ``batch_size``.
-        timeout: seconds to wait for one batch (0 = no limit).
+        timeout: seconds to wait for one batch from the workers (0 = no
+            limit); past it the worker that reads the batch is killed and a
+            ``TimeoutError`` names it (worker index and pid).
         multiprocessing_context: start method of the workers (``"fork"``,
             ``"spawn"``, a context); None = the platform's default.
 
@@ -206,10 +224,15 @@ class ShardLoader:
             return
         ctx = self._context
         self._results = ctx.Queue()
+        # PDEATHSIG follows the creating thread: only the main thread is sure to outlive the workers.
+        parent = (os.getpid(), threading.current_thread() is threading.main_thread())
         for w in range(self.num_workers):
             tasks = ctx.SimpleQueue()
             proc = ctx.Process(
-                target=_worker, args=(self.dataset, self.layout, tasks, self._results), daemon=True, name=f"shard-{w}"
+                target=_worker,
+                args=(self.dataset, self.layout, tasks, self._results, parent),
+                daemon=True,
+                name=f"shard-{w}",
             )
             proc.start()
             self._workers.append((proc, tasks, set()))
@@ -230,10 +253,11 @@ class ShardLoader:
             while sent < len(batches) and sent - number < PREFETCH * self.num_workers:
                 self._send(sent % self.num_workers, generation, sent, batches[sent], base)
                 sent += 1
+            deadline = time.monotonic() + self.timeout if self.timeout else None
             while number not in done:
                 if self._generation != generation:
                     raise RuntimeError("a newer iteration of this ShardLoader started: one iteration at a time")
-                got_generation, got, error = self._next_result()
+                got_generation, got, error = self._next_result(deadline, number % self.num_workers, number)
                 if got_generation == generation:
                     done[got] = error
                 else:  # a batch of an iteration left early: its slot is free again
@@ -245,19 +269,37 @@ class ShardLoader:
                 _raise_worker_error(error, number)
             yield self._yield(slot_id, len(batches[number]))
 
-    def _next_result(self) -> tuple:
-        waited = 0.0
+    def _next_result(self, deadline: Optional[float], waited_for: int, number: int) -> tuple:
+        """The next result of any worker; raises when one died or ``deadline`` passed.
+
+        Args:
+            deadline: ``time.monotonic()`` by which batch ``number`` must have
+                come (None = no limit).
+            waited_for: the worker that reads batch ``number``.
+            number: the batch waited for (for messages).
+
+        Raises:
+            RuntimeError: a worker exited.
+            TimeoutError: the deadline passed; the message names the worker and its pid.
+        """
         while True:
+            wait = POLL_S if deadline is None else max(min(POLL_S, deadline - time.monotonic()), 0.0)
             try:
-                return self._results.get(timeout=POLL_S)
+                return self._results.get(timeout=wait)
             except queue.Empty:
-                waited += POLL_S
+                pass
             for w, (proc, _, _) in enumerate(self._workers):
                 if not proc.is_alive():
                     self.close()
                     raise RuntimeError(f"ShardLoader worker {w} (pid {proc.pid}) exited with code {proc.exitcode}")
-            if self.timeout and waited >= self.timeout:
-                raise TimeoutError(f"ShardLoader: no batch from the workers in {waited:.0f} s")
+            if deadline is not None and time.monotonic() >= deadline:
+                proc = self._workers[waited_for][0]
+                _kill(proc)  # stuck or stopped (SIGSTOP): SIGTERM would wait for it for ever
+                self.close()
+                raise TimeoutError(
+                    f"ShardLoader worker {waited_for} (pid {proc.pid}) gave no batch within the timeout of "
+                    f"{self.timeout:g} s (batch {number} of this pass): it is stuck or stopped, so it was killed"
+                )
 
     def close(self) -> None:
         """Stop the worker processes (they also stop when the loader is garbage-collected)."""
@@ -280,6 +322,15 @@ def _stop(workers: list) -> None:
         if proc.is_alive():
             proc.terminate()
             proc.join(JOIN_S)
+        if proc.is_alive():  # stopped (SIGSTOP) or ignoring SIGTERM
+            _kill(proc)
+
+
+def _kill(proc) -> None:
+    """SIGKILL a worker and reap it (a stopped process dies of SIGKILL too)."""
+    if proc.is_alive():
+        proc.kill()
+        proc.join(JOIN_S)
 
 
 def _raise_worker_error(error: tuple[Optional[Exception], str], number: int) -> None:

@@ -89,6 +89,13 @@ class TrainDataConfig:
         "at most 4",
         ge=0,
     )
+    loader_timeout_s: float = setting(
+        300.0,
+        "seconds a loader worker may take for one batch before the run fails naming it (a stuck or stopped "
+        "worker would hang the run); 0 = no limit",
+        hashed=False,
+        ge=0,
+    )
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,10 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
+from base import die_with_parent, parent_pid_from_env
 from monorec.training.sampling import step_seed
+
+LAUNCHED_BY_TORCHRUN = "LOCAL_RANK"  # set in every rank's environment by torchrun
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,24 @@ def from_environment(env: Mapping[str, str] = os.environ) -> RankInfo:
     world = int(env.get("WORLD_SIZE", 1))
     local_world = int(env.get("LOCAL_WORLD_SIZE", world))
     return RankInfo(int(env.get("RANK", 0)), world, int(env.get("LOCAL_RANK", 0)), local_world)
+
+
+def follow_the_launcher(env: Mapping[str, str] = os.environ) -> bool:
+    """In a rank started by torchrun: die with the launcher (its agent), even a SIGKILLed one.
+
+    torchrun stops the ranks when it exits in an orderly way, but a SIGKILLed
+    agent stops nothing. The agent starts the ranks from its main thread, so
+    PDEATHSIG can follow it (:func:`base.die_with_parent`); the launcher's
+    pid comes from ``PARENT_PID_ENV`` (``monorec train --nproc`` sets it),
+    else this process's parent.
+
+    Returns:
+        Whether this process is such a rank.
+    """
+    if LAUNCHED_BY_TORCHRUN not in env:
+        return False
+    die_with_parent(parent_pid_from_env(env))
+    return True
 
 
 def backend(device: torch.device) -> str:

@@ -10,7 +10,9 @@ It runs ``torch.distributed.run`` (torchrun) in this process with
 torchrun watches the ranks: when one fails (an exception, a kill) it stops
 the others (SIGTERM, then SIGKILL) and this command exits non-zero with a
 line naming the rank that failed first. Every rank runs
-:func:`monorec.training.run.train`, which joins the process group.
+:func:`monorec.training.run.train`, which joins the process group. When this
+process dies without stopping them (SIGKILL), the ranks die with it
+(:func:`monorec.training.distributed.follow_the_launcher`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import sys
 from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
-from base import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED
+from base import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, PARENT_PID_ENV
 
 WORKER_MODULE = "monorec.cli"  # what each rank runs: ``python -m monorec.cli train ...``
 RANK_EXIT_CODES = (EXIT_BAD_INPUT, EXIT_INTERRUPTED)  # a rank's that become the run's; others are EXIT_FAILED
@@ -83,6 +85,7 @@ def launch(
     if place.nnodes > 1 and place.rdzv_endpoint is None:
         raise ValueError("a run on several machines needs a rendezvous endpoint (--rdzv-endpoint HOST:PORT)")
     os.environ.setdefault("OMP_NUM_THREADS", str(cpu_threads(place.nproc)))
+    os.environ[PARENT_PID_ENV] = str(os.getpid())  # the ranks die with this process (follow_the_launcher)
     try:
         run(get_args_parser().parse_args(place.torchrun_args(worker_argv)))
     except ChildFailedError as exc:

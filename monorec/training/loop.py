@@ -58,6 +58,14 @@ def to_device(value, device: torch.device):
     return value.to(device, non_blocking=True) if isinstance(value, torch.Tensor) else value
 
 
+def _naming_the_limit(loader: ShardLoader):
+    """The loader's batches; its timeout error also names the config key that sets the limit."""
+    try:
+        yield from loader
+    except TimeoutError as exc:
+        raise TimeoutError(f"{exc} (the limit is data.loader_timeout_s)") from None
+
+
 class Means:
     """Running means of named per-batch values; NaN batches are left out (official)."""
 
@@ -178,13 +186,17 @@ class Trainer:
     def _loader(self, dataset: Dataset, epoch: int, **kwargs):
         # Worker and jitter seeds come from this generator, never from the global one.
         generator = torch.Generator().manual_seed(loader_seed(self.seed, epoch))
+        timeout = self.data.loader_timeout_s if self.data.num_workers else 0  # DataLoader: only with workers
         if can_read_in_place(dataset):
-            return ShardLoader(dataset, num_workers=self.data.num_workers, generator=generator, **kwargs)
+            return _naming_the_limit(
+                ShardLoader(dataset, num_workers=self.data.num_workers, generator=generator, timeout=timeout, **kwargs)
+            )
         return DataLoader(
             dataset,
             num_workers=self.data.num_workers,
             generator=generator,
             pin_memory=self.device.type == "cuda",
+            timeout=timeout,
             **kwargs,
         )
 

@@ -266,6 +266,7 @@ def train(
     val_shards = val_shards if val_shards is not None else cfg.data.val_shards
     start = init if init is not None else cfg.init_from
     inputs = RunInputs(shards, val_shards, start if resume is None else None, resume, verify)  # resume loads it all
+    distributed.follow_the_launcher()  # a rank of torchrun ends with it, even when it is SIGKILLed
     ranks = distributed.from_environment()
     check_global_batch(cfg.data.batch_size, ranks.world_size)
     device = rank_device(resolve_device(cfg.runtime.device), ranks)

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 import torch
+from helpers import proc_tree
 from helpers.shard_fakes import fake_dataset, flip_byte, image_chunk_offset, write_masks
 from torch.utils.data import DataLoader
 
@@ -165,3 +171,58 @@ def test_bad_arguments(shards):
         ShardLoader(ds, batch_size=0)
     with pytest.raises(ValueError, match="transform"):
         ShardLoader(ShardDataset(shards, transform=lambda s, t: (s, t)))
+
+
+# ------------------------------------------------------------------ workers that die or hang
+
+ORPHAN_SCRIPT = """
+import os, sys, time
+from monorec.data import ShardDataset
+from monorec.shard_loader import ShardLoader
+loader = ShardLoader(ShardDataset(sys.argv[1]), batch_size=1, num_workers=2)
+next(iter(loader))
+print(" ".join(str(p.pid) for p, _, _ in loader._workers), flush=True)
+time.sleep(600)
+"""
+
+
+@pytest.mark.skipif(not proc_tree.available(), reason="needs Linux's /proc")
+def test_workers_die_within_5_s_of_a_sigkilled_parent(shards):
+    repo = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(repo)}
+    parent = subprocess.Popen(
+        [sys.executable, "-c", ORPHAN_SCRIPT, str(shards)], env=env, stdout=subprocess.PIPE, text=True
+    )
+    workers: list = []
+    try:
+        pids = [int(p) for p in parent.stdout.readline().split()]
+        workers = [i for i in proc_tree.descendants(parent.pid) if i[0] in pids]
+        assert len(workers) == 2
+        parent.kill()
+        parent.wait()
+        assert proc_tree.survivors(workers, 5) == []
+    finally:
+        parent.kill()
+        parent.wait()
+        proc_tree.kill_all(workers, signal.SIGKILL)
+
+
+def test_a_stopped_worker_is_named_and_killed_within_the_timeout(shards):
+    loader = ShardLoader(ShardDataset(shards), batch_size=1, num_workers=2, timeout=2)
+    batches = iter(loader)  # starts the workers; no batch asked for yet
+    stopped = loader._workers[0][0]
+    os.kill(stopped.pid, signal.SIGSTOP)
+    started = time.monotonic()
+    try:
+        with pytest.raises(TimeoutError) as err:
+            next(batches)
+        assert time.monotonic() - started < 2 + 3  # the timeout, and a kill and a join
+        assert str(err.value) == (
+            f"ShardLoader worker 0 (pid {stopped.pid}) gave no batch within the timeout of 2 s (batch 0 of this "
+            "pass): it is stuck or stopped, so it was killed"
+        )
+        assert not stopped.is_alive() and stopped.exitcode == -signal.SIGKILL
+    finally:
+        if stopped.is_alive():
+            os.kill(stopped.pid, signal.SIGKILL)
+        loader.close()
