@@ -24,7 +24,9 @@ Running (:mod:`workflows.engine`):
   one :class:`Outcome` per task, with ``ok``, ``computed``, ``cancelled``,
   ``partial``, ``problem`` and ``read_result(load)``), written to
   :data:`REPORT_NAME` in the output folder.
-* :func:`check_options` refuses bad options before a command writes anything.
+* :func:`check_options` refuses bad options before a command writes anything;
+  :func:`check_cluster` refuses a ``--listen`` address that is not this
+  machine's and a scheduler that does not answer, likewise.
 * :func:`add_cluster_options`, :func:`cluster_from_args` and
   :func:`run_options_from_args` are the shared command-line flags.
 
@@ -50,6 +52,7 @@ _EXPORTS = {
     "cluster_from_args": "workflows.cli_options",
     "run_options_from_args": "workflows.cli_options",
     "ClusterOptions": "workflows.cluster",
+    "check_cluster": "workflows.cluster",
     "Resource": "workflows.context",
     "RunContext": "workflows.context",
     "RunHooks": "workflows.engine",

@@ -26,7 +26,7 @@ def _non_negative(text: str) -> int:
 
 
 def add_cluster_options(parser: argparse.ArgumentParser) -> None:
-    """Add ``--workers/--scheduler/--listen/--tls-*/--fail-fast/--force``."""
+    """Add ``--workers/--scheduler/--listen/--insecure-listen/--tls-*/--fail-fast/--force``."""
     g = parser.add_argument_group("where and how the stages run (docs/scaling.md)")
     where = g.add_mutually_exclusive_group()
     where.add_argument(
@@ -48,17 +48,30 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
         "--listen",
         default=LOCALHOST,
         metavar="HOST",
-        help=f"interface the local cluster's scheduler, workers and dashboard bind to (default {LOCALHOST})",
+        help=f"interface the local cluster's scheduler, workers and dashboard bind to (default {LOCALHOST}); "
+        "an address other machines reach needs --tls-* files (your certificates) or --insecure-listen",
     )
     g.add_argument(
-        "--tls-ca-file", type=Path, default=None, metavar="PEM", help="CA certificate for a tls:// scheduler"
+        "--insecure-listen",
+        action="store_true",
+        help="run the local cluster without TLS (plain TCP): anyone who reaches --listen can run code in its "
+        "workers; by default it speaks TLS with a certificate made for the run",
     )
     g.add_argument(
-        "--tls-cert", type=Path, default=None, metavar="PEM", help="client certificate for a tls:// scheduler"
+        "--tls-ca-file",
+        type=Path,
+        default=None,
+        metavar="PEM",
+        help="CA certificate for a tls:// scheduler, or of the local cluster's own certificates",
     )
     g.add_argument(
-        "--tls-key", type=Path, default=None, metavar="PEM", help="client private key for a tls:// scheduler"
+        "--tls-cert",
+        type=Path,
+        default=None,
+        metavar="PEM",
+        help="client certificate for a tls:// scheduler, or the local cluster's (every role's)",
     )
+    g.add_argument("--tls-key", type=Path, default=None, metavar="PEM", help="private key of --tls-cert")
     g.add_argument("--fail-fast", action="store_true", help="stop at the first task that still fails after its retries")
     g.add_argument(
         "--force",
@@ -85,7 +98,14 @@ def cluster_from_args(args: argparse.Namespace, device: str = "cpu") -> ClusterO
         if not all(p is not None for p in tls_parts):
             raise ClusterError("--tls-ca-file, --tls-cert and --tls-key go together")
         tls = TLSFiles(str(args.tls_ca_file), str(args.tls_cert), str(args.tls_key))
-    return ClusterOptions(workers=args.workers, scheduler=args.scheduler, listen=args.listen, tls=tls, device=device)
+    return ClusterOptions(
+        workers=args.workers,
+        scheduler=args.scheduler,
+        listen=args.listen,
+        tls=tls,
+        device=device,
+        insecure_listen=args.insecure_listen,
+    )
 
 
 def run_options_from_args(args: argparse.Namespace, retries: int, work_dir: Optional[str] = None) -> RunOptions:

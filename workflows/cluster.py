@@ -5,7 +5,14 @@
   (default: one per CPU core, or one per GPU for ``device="cuda"``). Its
   scheduler, workers and HTTP/dashboard server listen on ``listen``
   (127.0.0.1 unless told otherwise; dask's own default binds the dashboard
-  to every interface).
+  to every interface). It authenticates: its scheduler, workers and client
+  speak TLS with a certificate made for the run
+  (``Security.temporary()``, in memory only), so a client without it, even
+  one on this machine, cannot connect and run code in the workers. With the
+  user's TLS files it uses those instead (other machines' workers may then
+  join); a non-loopback ``listen`` needs them, or ``insecure_listen``
+  (plain TCP, anyone who reaches the address can run code: the user said so).
+  Its workers die with this process (:class:`ParentWatch`).
 * ``scheduler="tcp://host:port"`` or ``"tls://..."``: connect to a scheduler
   the user started (``dask scheduler``, dask-jobqueue, dask-kubernetes). For
   ``tls://`` the CA, certificate and key files build a
@@ -23,16 +30,21 @@ CUDA). On an existing cluster the user starts one worker per GPU (e.g.
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import logging
 import os
+import socket
 from dataclasses import dataclass
 from typing import Iterator, Optional, Sequence
+from urllib.parse import urlsplit
 
 from workflows.errors import ClusterError
 
 LOCALHOST = "127.0.0.1"
 SCHEMES = ("tcp", "tls")
 CONNECT_TIMEOUT_S = 30  # how long to wait for a named scheduler
+TLS_ROLES = ("scheduler", "worker", "client")  # a LocalCluster with the user's files: one certificate for all
+PROBE_TIMEOUT_S = 10  # how long the check before a run waits for a named scheduler's port
 WORKER_LOG_LEVEL = logging.ERROR  # dask's INFO chatter would drown the progress bars
 
 
@@ -54,8 +66,11 @@ class ClusterOptions:
             (or GPU); 0 = in-process, no dask.
         scheduler: address of an existing scheduler (``tcp://`` or ``tls://``).
         listen: host the LocalCluster binds to.
-        tls: files for a ``tls://`` scheduler.
+        tls: files for a ``tls://`` scheduler, or the LocalCluster's own
+            certificates (instead of the run's temporary one).
         device: ``"cpu"`` or ``"cuda"`` (already resolved from ``auto``).
+        insecure_listen: the LocalCluster without TLS (plain TCP): anyone who
+            reaches ``listen`` can run code in its workers.
     """
 
     workers: Optional[int] = None
@@ -63,6 +78,7 @@ class ClusterOptions:
     listen: str = LOCALHOST
     tls: Optional[TLSFiles] = None
     device: str = "cpu"
+    insecure_listen: bool = False
 
     def __post_init__(self) -> None:
         if self.workers is not None and self.workers < 0:
@@ -81,8 +97,24 @@ class ClusterOptions:
                 raise ClusterError("a tls:// scheduler needs --tls-ca-file, --tls-cert and --tls-key")
             if scheme == "tcp" and self.tls is not None:
                 raise ClusterError("--tls-* options need a tls:// scheduler address")
-        elif self.tls is not None:
-            raise ClusterError("--tls-* options only apply to --scheduler tls://...")
+            if self.insecure_listen:
+                raise ClusterError("--insecure-listen is for the local cluster, not for --scheduler")
+        elif self.workers == 0:
+            if self.tls is not None:
+                raise ClusterError("--tls-* options only apply to a dask cluster (--scheduler tls://... or workers)")
+        else:
+            self._check_local()
+
+    def _check_local(self) -> None:
+        """The LocalCluster's rules: TLS unless the user opts out; a public address only with the user's TLS."""
+        if self.tls is not None and self.insecure_listen:
+            raise ClusterError("--insecure-listen (no TLS) and --tls-* options exclude each other")
+        if self.tls is None and not self.insecure_listen and not is_loopback(self.listen):
+            raise ClusterError(
+                f"--listen {self.listen} is not a loopback address: anyone who reaches it could connect to the "
+                "local cluster; give your own certificates (--tls-ca-file, --tls-cert, --tls-key), or "
+                "--insecure-listen to listen there without TLS, anyone who reaches it able to run code in the workers"
+            )
 
     @property
     def in_process(self) -> bool:
@@ -98,6 +130,60 @@ class Connection:
     description: str
     dashboard: Optional[str] = None
     workers: int = 0
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (127.0.0.0/8, ::1) or ``localhost``."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:  # a host name: only where it resolves to loopback addresses alone
+        return False
+
+
+def check_cluster(options: ClusterOptions) -> None:
+    """Check, before a command writes anything, that the cluster ``options`` name can be had.
+
+    A LocalCluster's ``listen`` must be an address of this machine (a test
+    bind to a free port); a named scheduler's port must accept a connection.
+    A run that cannot start then fails before its output folder exists.
+
+    Raises:
+        ClusterError: naming the address and why (exit code 2 in the CLI).
+    """
+    if options.in_process:
+        return
+    if options.scheduler is None:
+        _check_bindable(options.listen)
+        return
+    parts = urlsplit(options.scheduler)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host = port = None
+    if not host or port is None:
+        raise ClusterError(f"--scheduler {options.scheduler}: expected tcp://HOST:PORT or tls://HOST:PORT")
+    try:
+        socket.create_connection((host, port), timeout=PROBE_TIMEOUT_S).close()
+    except OSError as exc:
+        raise ClusterError(f"cannot connect to scheduler {options.scheduler}: {exc.strerror or exc}") from None
+
+
+def _check_bindable(host: str) -> None:
+    try:
+        infos = socket.getaddrinfo(host.strip("[]"), 0, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise ClusterError(f"--listen {host}: no such host ({exc.strerror or exc})") from None
+    family, _, _, _, address = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            raise ClusterError(
+                f"--listen {host}: not an address of this machine ({exc.strerror or exc}); "
+                f"use one of its own interfaces, e.g. {LOCALHOST}"
+            ) from None
 
 
 def cpu_count() -> int:
@@ -140,7 +226,36 @@ def security_for(tls: TLSFiles):
     )
 
 
-def local_cluster(n_workers: int, listen: str = LOCALHOST, devices: Optional[Sequence[str]] = None):
+def local_security(options: ClusterOptions):
+    """The LocalCluster's ``Security``: the user's files, none (``insecure_listen``) or the run's own certificate.
+
+    Raises:
+        ClusterError: a TLS file is missing, or ``cryptography`` (which makes
+            the temporary certificate) is not installed.
+    """
+    if options.insecure_listen:
+        return None
+    if options.tls is not None:
+        security_for(options.tls)  # the files exist
+        tls = options.tls
+        roles = {
+            f"tls_{role}_{part}": path for role in TLS_ROLES for part, path in (("cert", tls.cert), ("key", tls.key))
+        }
+        from distributed.security import Security
+
+        return Security(require_encryption=True, tls_ca_file=tls.ca_file, **roles)
+    from distributed.security import Security
+
+    try:
+        return Security.temporary()  # one self-signed certificate, in memory: every role of this run shares it
+    except ImportError:
+        raise ClusterError(
+            "the local cluster's TLS needs the cryptography package (pip install cryptography); "
+            "--insecure-listen runs it without TLS"
+        ) from None
+
+
+def local_cluster(n_workers: int, listen: str = LOCALHOST, devices: Optional[Sequence[str]] = None, security=None):
     """A LocalCluster of single-threaded worker processes bound to ``listen``.
 
     Args:
@@ -148,6 +263,8 @@ def local_cluster(n_workers: int, listen: str = LOCALHOST, devices: Optional[Seq
         listen: host for the scheduler, the workers and the dashboard.
         devices: when given, worker ``i`` sees only ``devices[i % len]``
             (``CUDA_VISIBLE_DEVICES`` set by its Nanny).
+        security: a ``distributed.security.Security``: the cluster speaks
+            TLS (``tls://``) with it; None = plain TCP.
     """
     from distributed import LocalCluster
 
@@ -171,11 +288,19 @@ def local_cluster(n_workers: int, listen: str = LOCALHOST, devices: Optional[Seq
         dashboard_address=f"{listen}:0",
         silence_logs=WORKER_LOG_LEVEL,
     )
+    if security is not None:
+        kwargs.update(protocol="tls://", security=security)
     if devices:
         cluster = _OneDevicePerWorker(n_workers=0, **kwargs)
         cluster.scale(n_workers)
         return cluster
     return LocalCluster(n_workers=n_workers, **kwargs)
+
+
+def _security_text(options: ClusterOptions) -> str:
+    if options.insecure_listen:
+        return "no TLS: --insecure-listen"
+    return "TLS, your certificates" if options.tls is not None else "TLS, this run's own certificate"
 
 
 def _dashboard_text(client) -> Optional[str]:
@@ -217,15 +342,18 @@ def connect(options: ClusterOptions) -> Iterator[Connection]:
     devices = cuda_devices() if options.device == "cuda" else None
     if devices is not None and not devices:
         raise ClusterError("--device cuda but no GPU is visible")
-    cluster = local_cluster(n_workers, options.listen, devices)
+    security = local_security(options)
+    cluster = local_cluster(n_workers, options.listen, devices, security)
     try:
-        client = Client(cluster, set_as_default=False)
+        client = Client(cluster, security=security, set_as_default=False)
         try:
             client.wait_for_workers(n_workers)
-            from workflows.worker_exit import FastExit
+            from workflows.worker_exit import FastExit, ParentWatch
 
             client.register_plugin(FastExit())  # closing the cluster takes 0.1 s instead of seconds
+            client.register_plugin(ParentWatch(os.getpid()))  # workers end with this process, even SIGKILLed
             what = f"LocalCluster: {n_workers} worker processes x 1 thread at {cluster.scheduler_address}"
+            what += f" ({_security_text(options)})"
             yield Connection(client, what, _dashboard_text(client), n_workers)
         finally:
             client.close()

@@ -41,6 +41,7 @@ from workflows import (
     RunPlan,
     SequencePlan,
     add_cluster_options,
+    check_cluster,
     check_options,
     cluster_from_args,
     run_options_from_args,
@@ -131,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
     for warning in check_all(readers, frames, cfg):
         print(warning, file=sys.stderr)
     cluster = cluster_from_args(args, device)  # bad flags: ClusterError, exit code 2 (run_guarded)
+    check_cluster(cluster)  # a --listen address not of this machine, a scheduler that does not answer: exit 2
     plan = RunPlan(
         tuple(SequencePlan(r.name, frames[r.name], r.frame_ids) for r in readers), dilation=cfg.data.dilation
     )

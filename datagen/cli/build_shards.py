@@ -20,7 +20,7 @@ from base import EXIT_FAILED, CommandError, describe_os_error
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.shards import BuildSummary, ShardBuildError, plan_build, run_plan
 from datagen.shards.pipeline import STAGE
-from workflows import REPORT_NAME, add_cluster_options, cluster_from_args
+from workflows import REPORT_NAME, add_cluster_options, check_cluster, cluster_from_args
 
 BYTES_PER_MB = 1e6
 
@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--force {unknown[0]}: build-shards has one stage, '{SHARD_STAGE}' (rebuild every shard)")
     plan = plan_build(args.dataset, args.sequences, cfg, args.out, masks)
     cluster = cluster_from_args(args, device="cpu")  # packing shards is CPU and disk work; bad flags: exit code 2
+    check_cluster(cluster)  # a --listen address not of this machine, a scheduler that does not answer: exit 2
     try:
         summary = run_plan(plan, cluster, force=SHARD_STAGE in args.force, fail_fast=args.fail_fast)
     except ShardBuildError as exc:

@@ -9,7 +9,9 @@ tests (tests/datagen/cli, the real stages):
   process group (the client, the scheduler, the nannies and the workers);
 * :class:`FinalNameWatch`: reads every file under a final (non-hidden) name
   while a run goes on; any file that does not decode is a partial one;
-* :func:`output_files`: user-facing outputs by relative path, for byte comparisons.
+* :func:`output_files`: user-facing outputs by relative path, for byte comparisons;
+* :func:`write_tls_files`: a self-signed certificate and key as PEM files (the user's
+  own TLS files of ``--tls-*``), so that a test's client can join a local cluster.
 """
 
 from __future__ import annotations
@@ -229,3 +231,26 @@ def executing(dask_worker) -> tuple[int, list[str]]:
     The worker must be able to import this module (``PYTHONPATH`` holds tests/).
     """
     return os.getpid(), [str(ts.key) for ts in dask_worker.state.executing]
+
+
+def write_tls_files(folder: Path):
+    """A fresh self-signed certificate (CA, certificate and key of every role) in ``folder``: a TLSFiles."""
+    from distributed.security import Security
+
+    from workflows.cluster import TLSFiles
+
+    made = Security.temporary()  # PEM text, in memory
+    folder.mkdir(parents=True, exist_ok=True)
+    cert, key = folder / "cert.pem", folder / "key.pem"
+    cert.write_text(made.tls_ca_file)
+    key.write_text(made.tls_client_key)
+    return TLSFiles(str(cert), str(cert), str(key))
+
+
+def tls_security(files):
+    """The ``distributed.security.Security`` of a client holding ``files`` (a TLSFiles)."""
+    from distributed.security import Security
+
+    return Security(
+        require_encryption=True, tls_ca_file=files.ca_file, tls_client_cert=files.cert, tls_client_key=files.key
+    )

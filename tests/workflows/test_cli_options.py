@@ -20,7 +20,7 @@ def parse(*argv: str) -> argparse.Namespace:
 def test_defaults_are_a_local_cluster_on_localhost():
     args = parse()
     assert cluster_from_args(args) == ClusterOptions(
-        workers=None, scheduler=None, listen="127.0.0.1", tls=None, device="cpu"
+        workers=None, scheduler=None, listen="127.0.0.1", tls=None, device="cpu", insecure_listen=False
     )
     opts = run_options_from_args(args, retries=2)
     assert (opts.retries, opts.fail_fast, opts.force, opts.work_dir) == (2, False, (), None)
@@ -31,7 +31,11 @@ def test_flags():
     assert cluster_from_args(args, device="cuda").in_process
     opts = run_options_from_args(args, retries=0, work_dir="/scratch/cache")
     assert opts.fail_fast and opts.force == ("moving", "export") and opts.work_dir == Path("/scratch/cache")
-    assert cluster_from_args(parse("--listen", "0.0.0.0", "--workers", "3")).listen == "0.0.0.0"
+    assert cluster_from_args(parse("--listen", "0.0.0.0", "--workers", "3", "--insecure-listen")).listen == "0.0.0.0"
+    with pytest.raises(ClusterError, match="not a loopback address"):
+        cluster_from_args(parse("--listen", "0.0.0.0", "--workers", "3"))
+    tls = ("--tls-ca-file", "ca.pem", "--tls-cert", "c.pem", "--tls-key", "k.pem")
+    assert cluster_from_args(parse("--listen", "0.0.0.0", *tls)).tls == TLSFiles("ca.pem", "c.pem", "k.pem")
 
 
 def test_tls_scheduler():

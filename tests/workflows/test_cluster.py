@@ -6,17 +6,27 @@ import json
 import logging
 import os
 import shutil
+import socket
 import subprocess
 
 import psutil
 import pytest
-from helpers.dask_helpers import external_cluster
+from helpers.dask_helpers import external_cluster, tls_security, write_tls_files
 from toy_run import Behaviour
 from wf_support import HERE, output_files, run_toy
 
-from workflows.cluster import ClusterError, ClusterOptions, TLSFiles, connect, local_cluster
+from workflows.cluster import (
+    ClusterError,
+    ClusterOptions,
+    TLSFiles,
+    check_cluster,
+    connect,
+    is_loopback,
+    local_cluster,
+)
 
 REPO = HERE.parents[1]
+REFUSED_TIMEOUT_S = 5  # a client that cannot complete the handshake gives up after this
 
 
 def test_options_are_checked():
@@ -27,10 +37,48 @@ def test_options_are_checked():
     with pytest.raises(ClusterError, match="needs --tls-ca-file"):
         ClusterOptions(scheduler="tls://127.0.0.1:8786")
     with pytest.raises(ClusterError, match="only apply"):
-        ClusterOptions(workers=2, tls=TLSFiles("a", "b", "c"))
+        ClusterOptions(workers=0, tls=TLSFiles("a", "b", "c"))
     with pytest.raises(ClusterError):
         ClusterOptions(workers=-1)
     assert ClusterOptions(workers=0).in_process
+    assert ClusterOptions(workers=2, tls=TLSFiles("a", "b", "c")).tls  # the local cluster with the user's files
+    with pytest.raises(ClusterError, match="exclude each other"):
+        ClusterOptions(workers=2, tls=TLSFiles("a", "b", "c"), insecure_listen=True)
+    with pytest.raises(ClusterError, match="not for --scheduler"):
+        ClusterOptions(scheduler="tcp://127.0.0.1:8786", insecure_listen=True)
+
+
+@pytest.mark.parametrize("host", ["0.0.0.0", "10.1.2.3", "::", "example.org"])
+def test_a_non_loopback_listen_needs_tls_files_or_the_insecure_flag(host):
+    with pytest.raises(ClusterError) as err:
+        ClusterOptions(workers=2, listen=host)
+    assert str(err.value) == (
+        f"--listen {host} is not a loopback address: anyone who reaches it could connect to the local cluster; "
+        "give your own certificates (--tls-ca-file, --tls-cert, --tls-key), or --insecure-listen to listen there "
+        "without TLS, anyone who reaches it able to run code in the workers"
+    )
+    assert ClusterOptions(workers=2, listen=host, insecure_listen=True).listen == host
+    assert ClusterOptions(workers=2, listen=host, tls=TLSFiles("a", "b", "c")).listen == host
+    for loopback in ("127.0.0.1", "127.0.0.2", "localhost", "::1"):
+        assert is_loopback(loopback) and ClusterOptions(workers=2, listen=loopback).listen == loopback
+
+
+def test_check_cluster_refuses_what_cannot_be_had():
+    """No packet leaves the machine: a bind to 8.8.8.8 fails locally; the refused port is on 127.0.0.1."""
+    with pytest.raises(ClusterError) as err:
+        check_cluster(ClusterOptions(workers=2, listen="8.8.8.8", insecure_listen=True))
+    assert str(err.value) == (
+        "--listen 8.8.8.8: not an address of this machine (Cannot assign requested address); "
+        "use one of its own interfaces, e.g. 127.0.0.1"
+    )
+    with socket.socket() as closed:  # a port nothing listens on: bound, never listening
+        closed.bind(("127.0.0.1", 0))
+        port = closed.getsockname()[1]
+        with pytest.raises(ClusterError) as err:
+            check_cluster(ClusterOptions(scheduler=f"tcp://127.0.0.1:{port}"))
+    assert str(err.value) == f"cannot connect to scheduler tcp://127.0.0.1:{port}: Connection refused"
+    check_cluster(ClusterOptions(workers=1))
+    check_cluster(ClusterOptions(workers=0, listen="8.8.8.8"))  # in-process: nothing listens
 
 
 def _listening(proc: psutil.Process) -> set[str]:
@@ -41,13 +89,58 @@ def test_local_cluster_listens_on_localhost_only():
     with connect(ClusterOptions(workers=1)) as conn:
         assert conn.dashboard and conn.dashboard.startswith("http://127.0.0.1:")
         info = conn.client.scheduler_info()
-        assert info["address"].startswith("tcp://127.0.0.1:")
-        assert all(addr.startswith("tcp://127.0.0.1:") for addr in info["workers"])
+        assert info["address"].startswith("tls://127.0.0.1:")
+        assert all(addr.startswith("tls://127.0.0.1:") for addr in info["workers"])
         me = psutil.Process()
         ips = _listening(me)  # the scheduler and its HTTP server run in this process
         for child in me.children(recursive=True):
             ips |= _listening(child)  # nannies and workers
         assert ips == {"127.0.0.1"}
+
+
+def _refused(address: str, security=None) -> str:
+    """How a client connecting to ``address`` with ``security`` fails (it must)."""
+    from distributed import Client
+
+    try:
+        Client(address, security=security, timeout=REFUSED_TIMEOUT_S, set_as_default=False).close()
+    except Exception as exc:  # noqa: BLE001 - any refusal; connecting is the failure
+        return type(exc).__name__
+    raise AssertionError(f"a client without the run's certificate connected to {address}")
+
+
+def test_a_client_without_the_runs_certificate_is_refused():
+    from distributed.security import Security
+
+    with connect(ClusterOptions(workers=1)) as conn:
+        address = conn.client.scheduler_info()["address"]
+        assert "TLS, this run's own certificate" in conn.description
+        assert _refused(address)  # no certificate at all
+        assert _refused(address, Security.temporary())  # a certificate of its own: not the run's CA
+        assert _refused(address.replace("tls://", "tcp://"))  # plain TCP to the TLS port
+        assert conn.client.submit(os.getpid).result() != os.getpid()  # the run's own client works
+
+
+def test_insecure_listen_is_plain_tcp():
+    with connect(ClusterOptions(workers=1, insecure_listen=True)) as conn:
+        assert conn.client.scheduler_info()["address"].startswith("tcp://127.0.0.1:")
+        assert "no TLS: --insecure-listen" in conn.description
+
+
+def test_a_local_cluster_with_the_users_tls_files(reference, tmp_path):
+    from distributed import Client
+
+    files = write_tls_files(tmp_path / "tls")
+    with connect(ClusterOptions(workers=1, tls=files)) as conn:
+        address = conn.client.scheduler_info()["address"]
+        assert address.startswith("tls://127.0.0.1:") and "TLS, your certificates" in conn.description
+        with Client(address, security=tls_security(files), set_as_default=False) as other:  # e.g. more workers
+            assert len(other.scheduler_info()["workers"]) == 1
+        assert _refused(address)
+    dataset, expected = reference
+    report, text = run_toy(dataset, tmp_path / "out", ClusterOptions(workers=2, tls=files))
+    assert report.status == "ok", text
+    assert output_files(tmp_path / "out") == expected
 
 
 def test_each_gpu_worker_sees_one_device():

@@ -32,6 +32,8 @@ from helpers.dask_helpers import (
     kill_group,
     output_files,
     start_session,
+    tls_security,
+    write_tls_files,
 )
 from helpers.mask_cli import CONFIG
 from PIL import Image
@@ -54,7 +56,7 @@ RUN_TIMEOUT_S = 300
 RESULTS_BEFORE_KILL = 2  # depth results in the cache when the whole run is killed
 REWRITTEN = 6  # the frame whose image is rewritten in place
 STAGE_KEY = re.compile(r"^(instances|depth|moving|match)-")  # dask keys of frame-stage tasks
-ADDRESS = re.compile(r" at (tcp://127\.0\.0\.1:\d+)")
+ADDRESS = re.compile(r" at (tls://127\.0\.0\.1:\d+)")
 
 
 def _argv(dataset: Path, out: Path, *extra: str) -> list[str]:
@@ -177,12 +179,12 @@ def test_a_threshold_change_recomputes_moving_match_and_export_only(synth, refer
     assert now == kept  # not rewritten, and no result added beside them
 
 
-def _kill_a_busy_worker(address: str, killed: list, stop: threading.Event) -> None:
+def _kill_a_busy_worker(address: str, security, killed: list, stop: threading.Event) -> None:
     """Kill a worker process while it runs a frame-stage task; record (pid, task keys)."""
     from distributed import Client
 
     deadline = time.monotonic() + RUN_TIMEOUT_S
-    with Client(address, set_as_default=False, timeout=RUN_TIMEOUT_S) as client:
+    with Client(address, security=security, set_as_default=False, timeout=RUN_TIMEOUT_S) as client:
         while not stop.is_set() and time.monotonic() < deadline:
             for pid, keys in client.run(executing).values():
                 busy = [k for k in keys if STAGE_KEY.match(k)]
@@ -193,9 +195,14 @@ def _kill_a_busy_worker(address: str, killed: list, stop: threading.Event) -> No
             time.sleep(POLL_S)
 
 
+def _tls_options(tls) -> list[str]:
+    return ["--tls-ca-file", tls.ca_file, "--tls-cert", tls.cert, "--tls-key", tls.key]
+
+
 def test_a_worker_killed_mid_task_is_replaced_and_the_run_completes(synth, reference, tmp_path):
     out = tmp_path / "out"
-    cmd = [DATAGEN, *_argv(synth, out, "--workers", "2")]
+    tls = write_tls_files(tmp_path / "tls")  # the run's cluster speaks TLS: this test's client holds its certificate
+    cmd = [DATAGEN, *_argv(synth, out, "--workers", "2", *_tls_options(tls))]
     proc = subprocess.Popen(
         list(map(str, cmd)),
         env=_env(),
@@ -215,7 +222,9 @@ def test_a_worker_killed_mid_task_is_replaced_and_the_run_completes(synth, refer
             lines.append(line)
             found = ADDRESS.search(line)
             if found and killer is None:
-                killer = threading.Thread(target=_kill_a_busy_worker, args=(found.group(1), killed, stop), daemon=True)
+                killer = threading.Thread(
+                    target=_kill_a_busy_worker, args=(found.group(1), tls_security(tls), killed, stop), daemon=True
+                )
                 killer.start()
         if killer is not None:
             killer.join()

@@ -12,6 +12,7 @@ from workflows.cli_options import cluster_from_args
 from workflows.cluster import connect, cpu_count, default_workers
 
 BUSY = "is in use by another running command"
+CLOSED_PORT = 1  # tcpmux: nothing listens there on a test machine (connection refused at once)
 
 
 def _shards(root, out, *extra):
@@ -54,6 +55,12 @@ def test_a_busy_work_dir_exits_2(small_synth, tmp_path, capsys):
         (["--scheduler", "127.0.0.1:8786"], "--scheduler must look like tcp://HOST:PORT"),
         (["--scheduler", "tls://127.0.0.1:8786"], "needs --tls-ca-file"),
         (["--tls-cert", "c.pem"], "go together"),
+        (["--listen", "8.8.8.8"], "error: --listen 8.8.8.8 is not a loopback address"),
+        (["--listen", "8.8.8.8", "--insecure-listen"], "error: --listen 8.8.8.8: not an address of this machine"),
+        (
+            ["--scheduler", f"tcp://127.0.0.1:{CLOSED_PORT}"],
+            f"cannot connect to scheduler tcp://127.0.0.1:{CLOSED_PORT}",
+        ),
     ],
 )
 def test_bad_cluster_options_exit_2_in_both_commands(small_synth, tmp_path, capsys, extra, message):
@@ -74,7 +81,8 @@ def test_bad_cluster_options_exit_2_in_both_commands(small_synth, tmp_path, caps
         *extra,
     ]
     assert main(argv) == 2
-    assert message in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
     assert not (tmp_path / "masks").exists()
     root = fake_dataset(tmp_path)
     assert (
