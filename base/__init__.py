@@ -1,6 +1,6 @@
 """The base layer every package of the project may import: atomic files and checksums, the typed config
-loader and hashing, progress display, command-line plumbing (exit codes, errors), and child processes
-that die with their parent.
+loader and hashing, progress display, command-line plumbing (exit codes, errors), input limits, and child
+processes that die with their parent.
 
 It imports no other package of the project (tests/test_architecture.py checks). ``__all__`` lists what
 other packages import from it; each name is imported on first use (:mod:`base.exports`).
@@ -17,7 +17,9 @@ _EXPORTS = {
     "EXIT_FAILED": "base.cli",
     "EXIT_INTERRUPTED": "base.cli",
     "describe_os_error": "base.cli",
+    "not_utf8": "base.cli",
     "parse_frames": "base.cli",
+    "refuse_non_utf8": "base.cli",
     "run_guarded": "base.cli",
     "config_hash": "base.config",
     "dump_yaml": "base.config",
@@ -25,6 +27,8 @@ _EXPORTS = {
     "section": "base.config",
     "setting": "base.config",
     "to_plain": "base.config",
+    "MAX_CONFIG_BYTES": "base.limits",
+    "image_size_problem": "base.limits",
     "TEMP_FILE": "base.files",
     "TEMP_TAG": "base.files",
     "atomic_path": "base.files",

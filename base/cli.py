@@ -9,14 +9,18 @@ so the two tools answer the same failure the same way:
   names the path and the errno (:func:`describe_os_error`), and nothing
   partial is left under a final name;
 * exit 130: interrupted (Ctrl-C).
+
+An argument that is not valid UTF-8 (a path or name of other bytes) is
+refused before the command parses it (:func:`refuse_non_utf8`, exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import errno
+import os
 import sys
-from typing import Any, Callable
+from typing import Any, Callable, Optional, Sequence
 
 from base.config import ConfigError
 
@@ -41,6 +45,35 @@ def describe_os_error(exc: OSError) -> str:
         return f"{where}{exc.strerror or exc}"
     name = errno.errorcode.get(exc.errno, "?")
     return f"{where}{exc.strerror or exc} (errno {exc.errno}, {name})"
+
+
+def not_utf8(text: str) -> bool:
+    """Whether ``text`` holds bytes that are not UTF-8 (Python keeps them as surrogate escapes, PEP 383)."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return True
+    return False
+
+
+def refuse_non_utf8(argv: Sequence[str]) -> Optional[int]:
+    """Refuse a command line with an argument that is not valid UTF-8, before anything runs.
+
+    Paths and names end up in messages, JSON, YAML and HDF5 attributes, all
+    UTF-8: a path of other bytes would fail half-way with a
+    UnicodeEncodeError. The ``error:`` line names the argument (with its bytes
+    escaped) and the option before it.
+
+    Returns:
+        :data:`EXIT_BAD_INPUT` after printing the error, or None when every argument is UTF-8.
+    """
+    for i, text in enumerate(argv):
+        if not_utf8(text):
+            option = argv[i - 1] if i > 0 and argv[i - 1].startswith("-") else f"argument {i + 1}"
+            shown = repr(os.fsencode(text))[1:]
+            print(f"error: {option} {shown}: not valid UTF-8; paths and names must be UTF-8 text", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    return None
 
 
 def run_guarded(func: Callable[[Any], Any], args: argparse.Namespace, bad_input: tuple[type, ...] = ()) -> int:

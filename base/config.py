@@ -8,6 +8,8 @@ objects (or plain keyword arguments), never dicts of strings.
 
 * Files are read with ``yaml.safe_load``. A file may give any subset of the
   keys: the rest keep the schema's defaults, which are the paper's values.
+  A file over :data:`base.limits.MAX_CONFIG_BYTES` (1 MiB) is refused
+  unread past that (``--config /dev/zero`` fails at once).
 * Unknown keys, wrong types and out-of-range values are rejected with a
   :class:`ConfigError` whose message names the key and the file (or the
   ``--set`` override) it came from.
@@ -34,6 +36,8 @@ from pathlib import Path
 from typing import Any, Literal, Mapping, Sequence, Union
 
 import yaml
+
+from base.limits import MAX_CONFIG_BYTES
 
 
 class ConfigError(ValueError):
@@ -92,10 +96,7 @@ def _read_with_extends(path: Path, origin: dict[str, str], seen: tuple) -> dict:
     """Read a YAML file; ``extends: other.yaml`` (relative to it) loads a base first."""
     if path.resolve() in seen:
         raise ConfigError(f"{path}: 'extends' forms a cycle")
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config file: {exc.strerror or exc}") from None
+    text = _read_config_text(path)
     try:
         loaded = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -112,6 +113,24 @@ def _read_with_extends(path: Path, origin: dict[str, str], seen: tuple) -> dict:
         base = _read_with_extends(path.parent / parent, origin, seen + (path.resolve(),))
     _record_origin(loaded, "", str(path), origin)
     return _merge(base, loaded)
+
+
+def _read_config_text(path: Path) -> str:
+    """The file's text; at most :data:`~base.limits.MAX_CONFIG_BYTES` + 1 bytes are read (``/dev/zero``: at once)."""
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config file: {exc.strerror or exc}") from None
+    if len(data) > MAX_CONFIG_BYTES:
+        raise ConfigError(
+            f"{path}: larger than the config file limit of {MAX_CONFIG_BYTES // 1024} KiB "
+            f"({MAX_CONFIG_BYTES} bytes): not a config file"
+        )
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): not a config file") from None
 
 
 def _merge(base: dict, top: dict) -> dict:

@@ -114,9 +114,17 @@ def write_text_atomic(final: PathLike, text: str) -> Path:
     return write_bytes_atomic(final, text.encode("utf-8"))
 
 
-def write_json_atomic(final: PathLike, obj: Any) -> Path:
-    """Write ``obj`` as indented JSON (keys in insertion order) to ``final`` atomically."""
-    return write_text_atomic(final, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+def write_json_atomic(final: PathLike, obj: Any, indent: int = 2) -> Path:
+    """Write ``obj`` as indented JSON (keys in insertion order) to ``final`` atomically.
+
+    Strict JSON: a NaN or infinity is refused (``ValueError`` naming ``final``)
+    instead of written as the bare ``NaN`` that JSON readers reject.
+    """
+    try:
+        text = json.dumps(obj, indent=indent, sort_keys=False, allow_nan=False)
+    except ValueError as exc:
+        raise ValueError(f"{final}: refusing to write NaN or infinity as JSON ({exc})") from None
+    return write_text_atomic(final, text + "\n")
 
 
 def sha256_file(path: PathLike) -> str:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
-from base import load_config, section, setting
+from base import image_size_problem, load_config, section, setting
 from monorec import CostVolumeConfig, RuntimeConfig
 
 # --------------------------------------------------------------------------- data
@@ -41,7 +41,9 @@ class DataConfig:
     """Which dataset layout to read and how frames become samples."""
 
     layout: Literal["kitti", "custom"] = setting("kitti", "dataset folder layout")
-    target_size: tuple[int, int] = setting((256, 512), "H, W of every image the pipeline sees (multiples of 32)")
+    target_size: tuple[int, int] = setting(
+        (256, 512), "H, W of every image the pipeline sees (multiples of 32, each side at most 8192)"
+    )
     left_dir: str = setting("image_2", "KITTI: left colour images")
     right_dir: str = setting("image_3", "KITTI: right colour images")
     poses: str = setting("poses", "KITTI: folder under the dataset root with <seq>.txt (e.g. poses_dvso)")
@@ -57,10 +59,10 @@ class DataConfig:
 
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""
-        h, w = self.target_size
         errors = []
-        if h <= 0 or w <= 0 or h % 32 or w % 32:
-            errors.append(("target_size", f"must be positive multiples of 32, got {list(self.target_size)}"))
+        size_problem = image_size_problem(self.target_size)  # positive multiples of 32, each side <= 8192 px
+        if size_problem is not None:
+            errors.append(("target_size", size_problem))
         if self.frame_count % 2:
             errors.append(
                 ("frame_count", f"must be even (frames before and after the keyframe), got {self.frame_count}")

@@ -12,6 +12,8 @@ if the caller names what it may contain (``allowed_globals``, e.g.
 arbitrary code and is only for files from a trusted source. Otherwise
 :class:`UnsafeCheckpointError` names the file and the offending globals.
 This project writes ``config`` as plain data, so its own files need neither.
+An empty or cut-off file raises :class:`UnreadableCheckpointError` (a
+``RuntimeError``, as torch's own for a damaged archive), never a bare EOFError.
 """
 
 from __future__ import annotations
@@ -37,6 +39,10 @@ NONZERO_DIGITS = frozenset("123456789")
 
 class UnsafeCheckpointError(pickle.UnpicklingError):
     """A checkpoint holds pickled objects that were not allowed."""
+
+
+class UnreadableCheckpointError(RuntimeError):
+    """A checkpoint file that is empty or ends early (a RuntimeError, like torch's for a damaged archive)."""
 
 
 class OfficialConfig:
@@ -88,11 +94,16 @@ def load_checkpoint(
 
     Raises:
         UnsafeCheckpointError: the file holds a global that is not allowed.
+        UnreadableCheckpointError: the file is empty or ends early.
     """
     allowed = list(allowed_globals)
     try:
         with torch.serialization.safe_globals(allowed):
             return torch.load(path, map_location=map_location, weights_only=True)
+    except EOFError:  # torch.load of an empty or cut-off legacy pickle: no message of its own
+        size = os.path.getsize(path)
+        what = "the file is empty (0 bytes)" if size == 0 else f"the file ends early ({size} bytes): truncated?"
+        raise UnreadableCheckpointError(f"not a readable checkpoint: {what}") from None  # callers name the path
     except pickle.UnpicklingError as error:
         if trust:
             return torch.load(path, map_location=map_location, weights_only=False)

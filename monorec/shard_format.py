@@ -29,6 +29,8 @@ from typing import Mapping, Optional, Union
 import h5py
 import numpy as np
 
+from base import image_size_problem
+
 SHARD_SCHEMA_VERSION = 2  # bump when a reader of the old version would misread new files
 MANIFEST_NAME = "manifest.json"
 SHARD_PATTERN = "shard-{index:05d}.h5"
@@ -150,6 +152,9 @@ def load_manifest(path: Union[str, Path]) -> dict:
     for key in ("target_size", "views", "frame_offsets", "dilation", "datasets"):
         if key not in layout:
             raise ShardError(f"the manifest's layout has no '{key}' entry", path)
+    size_problem = image_size_problem(layout["target_size"])  # what training and evaluation allocate per image
+    if size_problem is not None:
+        raise ShardError(f"the manifest's layout target_size: {size_problem}", path)
     return manifest
 
 

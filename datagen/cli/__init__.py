@@ -11,7 +11,7 @@ import importlib
 import sys
 from typing import Optional, Sequence
 
-from base import run_guarded
+from base import refuse_non_utf8, run_guarded
 from datagen.cli.common import BAD_INPUT
 
 # Subcommand -> its module, in help order. main() imports only the one it runs, so a
@@ -54,6 +54,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         The process exit code (2 and the help text when no command is given).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    refused = refuse_non_utf8(argv)  # a path or name that is not UTF-8: exit 2 before anything runs
+    if refused is not None:
+        return refused
     parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if args.command is None:

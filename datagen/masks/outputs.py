@@ -255,7 +255,7 @@ def index_mask_bytes(has_moving_object: Mapping[int, bool]) -> bytes:
         _frame_name(frame_id, "")  # validates the id
         entries[str(frame_id)] = bool(has_moving_object[frame_id])
     # Not canonical_json: its sort_keys would order "10" before "9".
-    return (json.dumps(entries, indent=1) + "\n").encode()
+    return (json.dumps(entries, indent=1, allow_nan=False) + "\n").encode()
 
 
 def read_index_mask(out: PathLike, sequence: str) -> dict[int, bool]:

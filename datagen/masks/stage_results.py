@@ -100,7 +100,7 @@ def load_moving(path: Path) -> MovingEvidence:
 def save_decision(result: FrameDecision, path: Path) -> None:
     """Write the aux mask and the aux document (records, neighbours) of one keyframe."""
     doc = outputs.aux_document("", 0, result.result, result.previous, result.next)
-    _save_arrays(path, mask=result.result.mask, aux=np.array(json.dumps(doc)))
+    _save_arrays(path, mask=result.result.mask, aux=np.array(json.dumps(doc, allow_nan=False)))
 
 
 def load_decision(path: Path) -> FrameDecision:
@@ -113,7 +113,7 @@ def load_decision(path: Path) -> FrameDecision:
 
 def save_json(result: dict, path: Path) -> None:
     """Write the export's counters as JSON with sorted keys."""
-    Path(path).write_text(json.dumps(result, sort_keys=True))
+    Path(path).write_text(json.dumps(result, sort_keys=True, allow_nan=False))
 
 
 def load_json(path: Path) -> dict:

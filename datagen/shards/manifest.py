@@ -9,12 +9,11 @@ image-pixel counts and array checksum. Read it with
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
-from base import write_text_atomic
+from base import write_json_atomic
 from datagen.shards.layout import ShardLayout
 from monorec import shard_format as contract
 
@@ -105,5 +104,5 @@ def build_manifest(
 def write_manifest(folder: Path, manifest: Mapping[str, Any]) -> Path:
     """Write ``folder/manifest.json`` atomically; returns its path."""
     path = Path(folder) / contract.MANIFEST_NAME
-    write_text_atomic(path, json.dumps(manifest, indent=1, sort_keys=False) + "\n")
+    write_json_atomic(path, manifest, indent=1)
     return path

@@ -3,7 +3,8 @@
 The plan is a pure function of the dataset, the config and the masks: the
 same command gives the same shards (same samples, same names, same bytes).
 It reads metadata only (image and depth-PNG headers, poses, calibration,
-which mask files exist), so bad input fails before anything is written.
+which mask files exist and their .npy headers: shape at the target size),
+so bad input fails before anything is written.
 
 Each shard gets a *shard key*: a digest of everything its bytes depend on
 (layout, ``data`` config, dataset and mask paths, the build's sequences, its
@@ -19,6 +20,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
+
+import numpy as np
 
 from base import config_hash
 from datagen.config import DataConfig, PipelineConfig, ShardsConfig
@@ -129,7 +132,7 @@ def plan_build(
     Raises:
         DatasetError: a bad dataset or sequence name, no samples, mixed stereo
             and monocular sequences, a depth PNG that is not 16-bit, or a
-            missing mask (naming the first missing file).
+            missing mask or one of another size (naming the first such file).
     """
     data = config.data
     dataset = Path(dataset).resolve()
@@ -152,6 +155,8 @@ def plan_build(
         masks = Path(masks).resolve()
         check_masks_exist(masks, ((s.sequence, s.frame_id) for s in samples))
     ignore = masks is not None and has_ignore_masks(masks, ((s.sequence, s.frame_id) for s in samples))
+    if masks is not None:
+        _check_mask_sizes(masks, samples, tuple(data.target_size), ignore)
     by_name = {r.name: r for r in readers}
     _check_depth_headers(by_name, samples)
     layout = ShardLayout(
@@ -183,6 +188,29 @@ def plan_build(
         key = shard_key(base, chunk, by_name, layout, masks)
         tasks.append(ShardTask(index, contract.SHARD_PATTERN.format(index=index), chunk, key))
     return BuildPlan(config, dataset, Path(out).resolve(), masks, tuple(readers), tuple(samples), layout, tuple(tasks))
+
+
+def _check_mask_sizes(masks: Path, samples: Sequence[SampleKey], target_hw: tuple[int, int], ignore: bool) -> None:
+    """Every mask (and ignore mask) a sample reads is (H, W) at the target size (.npy headers only).
+
+    Masks of another ``data.target_size`` would otherwise fail each shard
+    task late, after the shard folder exists.
+    """
+    for s in samples:
+        for path in (
+            mask_path(masks, s.sequence, s.frame_id),
+            *([ignore_path(masks, s.sequence, s.frame_id)] * ignore),
+        ):
+            try:
+                shape = np.load(path, mmap_mode="r", allow_pickle=False).shape
+            except (OSError, ValueError) as exc:
+                raise DatasetError(f"not a mask .npy file: {exc}", path) from None
+            if shape != target_hw:
+                raise DatasetError(
+                    f"mask has shape {shape}, the target size (data.target_size) is {target_hw}: masks of another "
+                    "size come from another build-masks config (rebuild them, or set the same data.target_size)",
+                    path,
+                )
 
 
 def _check_depth_headers(readers: dict[str, SequenceReader], samples: Sequence[SampleKey]) -> None:

@@ -163,7 +163,7 @@ def save_result(result: ShardResult, path: Path) -> None:
         "rebuilt": result.rebuilt,
         "seconds": result.seconds,
     }
-    Path(path).write_text(json.dumps(doc) + "\n")
+    Path(path).write_text(json.dumps(doc, allow_nan=False) + "\n")
 
 
 def load_result(path: Path) -> ShardResult:

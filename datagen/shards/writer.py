@@ -67,7 +67,11 @@ def write_shard(
         with create_h5(tmp, path) as h:  # write-through: a full disk fails a write call, never a crash
             h.attrs["schema_version"] = contract.SHARD_SCHEMA_VERSION
             for key, value in attrs.items():
-                h.attrs[key] = value if isinstance(value, (int, float, str)) else json.dumps(value, sort_keys=True)
+                h.attrs[key] = (
+                    value
+                    if isinstance(value, (int, float, str))
+                    else json.dumps(value, sort_keys=True, allow_nan=False)
+                )
             dsets = {}
             for name, (shape, dtype) in layout.sample_shapes().items():
                 dsets[name] = h.create_dataset(

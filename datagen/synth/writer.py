@@ -19,7 +19,6 @@ an interrupted run never leaves a partial file under a final name.
 from __future__ import annotations
 
 import io
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from base import TEMP_FILE, write_bytes_atomic, write_text_atomic
+from base import TEMP_FILE, write_bytes_atomic, write_json_atomic
 from datagen.synth.params import INSTANCE_CLASS_FACTOR
 
 #: Version of the ground-truth layout (moving masks, instances.json).
@@ -134,7 +133,7 @@ def write_npy(path: Path, array: np.ndarray) -> None:
 
 def write_json(path: Path, obj) -> None:
     """Write ``obj`` as indented JSON with a trailing newline, atomically."""
-    write_text_atomic(path, json.dumps(obj, indent=1, sort_keys=False) + "\n")
+    write_json_atomic(path, obj, indent=1)
 
 
 def remove_stale(paths: SequencePaths, frames: int) -> None:

@@ -12,9 +12,10 @@ checkpoint; a message names it), 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Optional, Sequence
 
-from base import run_guarded
+from base import refuse_non_utf8, run_guarded
 from monorec.cli.common import bad_input_errors
 
 
@@ -41,6 +42,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     Returns:
         The process exit code (2 and the help text when no command is given).
     """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    refused = refuse_non_utf8(argv)  # a path or name that is not UTF-8: exit 2 before anything runs
+    if refused is not None:
+        return refused
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

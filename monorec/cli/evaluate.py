@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
+from base import CommandError, write_json_atomic
 from monorec.cli.common import add_checkpoint_options, load_model, loader_workers
 
 
@@ -47,7 +47,11 @@ def format_table(result) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``monorec evaluate``: depth (and mask) metrics over the shards, printed and optionally as JSON; returns 0."""
+    """Run ``monorec evaluate``: depth (and mask) metrics over the shards, printed and optionally as JSON; returns 0.
+
+    Raises:
+        CommandError: no sample has a depth target pixel (every metric would be NaN).
+    """
     from monorec.data import MVOBJ_MASK, ShardDataset, load_manifest
     from monorec.evaluation import evaluate_model
 
@@ -57,14 +61,29 @@ def run(args: argparse.Namespace) -> int:
         args.shards, return_stereo=False, return_mvobj_mask=masks, target=args.target, images="uint8"
     )
     result = evaluate_model(model, dataset, args.batch_size, loader_workers(args))
+    check_measured(result, args.shards, args.target)
     print(format_table(result))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         doc = {
             "checkpoint": str(args.checkpoint),
             "shards": str(args.shards),
             "target": args.target,
             **result.as_dict(),
         }
-        args.json.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n")
+        write_json_atomic(args.json, doc)  # strict JSON: never a bare NaN
     return 0
+
+
+def check_measured(result, shards: Path, target: str) -> None:
+    """Refuse results with nothing measured: no target pixel anywhere makes every depth metric NaN.
+
+    Raises:
+        CommandError: naming the shards, the target and the depth cap (exit code 2).
+    """
+    from monorec.metrics import MAX_DEPTH
+
+    if any(math.isnan(v) for v in result.depth.values()):
+        raise CommandError(
+            f"{shards}: these shards have no depth targets to measure: none of the {result.samples} samples "
+            f"has a --target {target} pixel with depth in (0, {MAX_DEPTH:g}] m, so every depth metric is undefined"
+        )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import os
 import signal
@@ -109,3 +110,50 @@ def test_a_write_error_without_a_file_name_names_the_final_file(tmp_path, monkey
     monkeypatch.setattr(os, "fsync", real_fsync)
     assert err.value.errno == 28 and err.value.filename == str(final) and str(final) in str(err.value)
     assert list(tmp_path.iterdir()) == []  # no temporary file, nothing under the final name
+
+
+# ------------------------------------------------------------------ strict JSON
+
+PRODUCT = ("base", "monorec", "workflows", "datagen")
+# json.dumps that only feed a hash (never written as JSON): NaN there is no reader's problem.
+HASHING = {"config_hash", "markdown_reference", "files_fingerprint", "task_key", "shard_key"}
+
+
+def test_write_json_atomic_refuses_nan(tmp_path):
+    from base import write_json_atomic
+
+    path = tmp_path / "f.json"
+    with pytest.raises(ValueError) as err:
+        write_json_atomic(path, {"abs_rel": float("nan")})
+    assert str(err.value) == (
+        f"{path}: refusing to write NaN or infinity as JSON (Out of range float values are not JSON compliant: nan)"
+    )
+    assert not path.exists() and list(tmp_path.iterdir()) == []
+    write_json_atomic(path, {"a": [1, 2.5]}, indent=1)
+    assert path.read_text() == '{\n "a": [\n  1,\n  2.5\n ]\n}\n'
+
+
+def _json_calls(tree: ast.AST):
+    """(enclosing function name, call) of every json.dump / json.dumps call."""
+    for func in [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]:
+        for call in ast.walk(func):
+            if (
+                isinstance(call, ast.Call)
+                and isinstance(call.func, ast.Attribute)
+                and call.func.attr in ("dump", "dumps")
+                and isinstance(call.func.value, ast.Name)
+                and call.func.value.id == "json"
+            ):
+                yield func.name, call
+
+
+def test_every_json_the_product_writes_is_strict():
+    repo = Path(__file__).resolve().parents[2]
+    loose = []
+    for pkg in PRODUCT:
+        for path in sorted((repo / pkg).rglob("*.py")):
+            for name, call in _json_calls(ast.parse(path.read_text())):
+                strict = any(k.arg == "allow_nan" and getattr(k.value, "value", None) is False for k in call.keywords)
+                if not strict and name not in HASHING:
+                    loose.append(f"{path.relative_to(repo)}:{call.lineno} ({name})")
+    assert loose == []

@@ -100,6 +100,7 @@ def test_wrong_type_names_key_and_file(tmp_path, text, key):
         ("match: {iou_threshold: 1.5}", "match.iou_threshold"),
         ("match: {moving_ratio_threshold: -0.1}", "match.moving_ratio_threshold"),
         ("data: {target_size: [250, 512]}", "data.target_size"),
+        ("data: {target_size: [100000, 200000]}", "data.target_size"),
         ("cost_volume: {depth_steps: 1}", "cost_volume.depth_steps"),
         ("cost_volume: {inv_depth_min_max: [0.0025, 0.33]}", "cost_volume.inv_depth_min_max"),
         ("depth: {classical: {sgbm: {num_disparities: 100}}}", "depth.classical.sgbm.num_disparities"),
@@ -185,3 +186,13 @@ def test_docs_table_is_current():
     text = (Path(__file__).resolve().parents[2] / "docs" / "configuration.md").read_text()
     table = text.split("<!-- schema:start -->\n")[1].split("<!-- schema:end -->")[0].strip()
     assert table == markdown_reference(PipelineConfig).strip(), "run: python docs/generate_config_tables.py"
+
+
+def test_target_size_names_the_image_size_limit():
+    with pytest.raises(ConfigError) as info:
+        load_pipeline_config(None, ["data.target_size=[100000,200000]"])
+    assert str(info.value) == (
+        "--set data.target_size=[100000,200000]: data.target_size: each side must be at most 8192 px "
+        "(the image size limit), got [100000, 200000]"
+    )
+    assert load_pipeline_config(None, ["data.target_size=[8192,8192]"]).data.target_size == (8192, 8192)

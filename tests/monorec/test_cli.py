@@ -86,3 +86,44 @@ def test_bad_inputs_exit_2(plain_shards, mask_shards, tmp_path, capsys):
     assert "cannot start from this checkpoint" in capsys.readouterr().err
     assert main(["evaluate", "--checkpoint", str(missing), "--shards", str(plain_shards)]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
+
+
+def test_a_zero_byte_checkpoint_is_an_error_line(mask_shards, tmp_path, capsys):
+    empty = tmp_path / "empty.pth"
+    empty.write_bytes(b"")
+    assert main(["evaluate", "--checkpoint", str(empty), "--shards", str(mask_shards)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {empty}: cannot load the model: not a readable checkpoint: the file is empty (0 bytes)\n"
+    out = tmp_path / "run"
+    assert main(train_args("mask_refinement", mask_shards, out, "--init", str(empty))) == 2
+    err = capsys.readouterr().err
+    assert "cannot start from this checkpoint: not a readable checkpoint: the file is empty" in err
+    assert "Traceback" not in err
+
+
+@pytest.fixture(scope="module")
+def depthless_shards(tmp_path_factory):
+    """Shards of a dataset without any depth PNG (every target pixel 0), at the checkpoint's size."""
+    from helpers.shard_fakes import fake_dataset
+
+    from datagen.cli import main as datagen
+
+    tmp = tmp_path_factory.mktemp("depthless")
+    root = fake_dataset(tmp, range(4))
+    argv = ["build-shards", "--dataset", str(root), "--sequences", "00", "--out", str(tmp / "shards"), "--no-masks"]
+    assert datagen([*argv, "--workers", "0", "--set", "data.target_size=[64,128]"]) == 0
+    return tmp / "shards"
+
+
+@pytest.mark.filterwarnings("ignore:.*hold no (DVSO|GT) depth:UserWarning")
+@pytest.mark.parametrize("target", ["gt", "sparse"])
+def test_evaluate_without_depth_targets_exits_2_and_writes_no_json(
+    full_checkpoint, depthless_shards, target, tmp_path, capsys
+):
+    path = tmp_path / "eval.json"
+    argv = ["evaluate", "--checkpoint", str(full_checkpoint), "--shards", str(depthless_shards), "--json", str(path)]
+    assert main([*argv, "--target", target]) == 2
+    captured = capsys.readouterr()
+    assert "these shards have no depth targets" in captured.err and f"--target {target}" in captured.err
+    assert "nan" not in captured.out.lower()
+    assert not path.exists()

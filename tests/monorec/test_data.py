@@ -279,6 +279,20 @@ def test_newer_manifest_schema_refused(built):
     assert str(path) in str(err.value)
 
 
+def test_a_manifest_image_size_past_the_limit_is_refused(built):
+    *_, shards = built
+    path = shards / contract.MANIFEST_NAME
+    manifest = json.loads(path.read_text())
+    manifest["layout"]["target_size"] = [100000, 200000]
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ShardError) as err:
+        ShardDataset(shards)
+    assert str(err.value) == (
+        f"{path}: the manifest's layout target_size: each side must be at most 8192 px (the image size limit), "
+        "got [100000, 200000]"
+    )
+
+
 def test_newer_shard_schema_refused(built):
     *_, shards = built
     with h5py.File(shards / "shard-00001.h5", "r+") as h:

@@ -88,6 +88,19 @@ def test_missing_masks_exit_2_naming_the_file(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_masks_of_another_size_exit_2_before_the_shard_folder_exists(tmp_path, capsys):
+    root = fake_dataset(tmp_path, range(4))
+    masks = write_masks(tmp_path / "masks", "00", range(4), hw=(64, 128))  # another build-masks target_size
+    assert main(_args(root, tmp_path / "out", "--masks", str(masks), "--workers", "0")) == 2
+    err = capsys.readouterr().err
+    first = masks / "sequences" / "00" / "mvobj_mask" / "000001.npy"  # keyframe 1: the first sample
+    assert err == (
+        f"error: {first}: mask has shape (64, 128), the target size (data.target_size) is (32, 64): masks of another "
+        "size come from another build-masks config (rebuild them, or set the same data.target_size)\n"
+    )
+    assert not (tmp_path / "out").exists()
+
+
 def test_masks_or_no_masks_required(tmp_path, capsys):
     root = fake_dataset(tmp_path, range(3))
     with pytest.raises(SystemExit) as exit_:

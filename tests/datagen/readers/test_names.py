@@ -31,3 +31,10 @@ def test_readers_refuse_a_path_before_reading_anything(tmp_path):
         open_sequence(root, name, data)
     with pytest.raises(DatasetError, match="not a plain folder name"):
         open_sequences(outside, ["00", "/x"], data)  # every name first: 00 is not even opened
+
+
+def test_a_name_that_is_not_utf8_is_refused():
+    name = b"0\xff".decode("utf-8", "surrogateescape")  # how Python lists such a folder (PEP 383)
+    with pytest.raises(DatasetError) as err:
+        check_sequence_name(name)
+    assert str(err.value) == "sequence name b'0\\xff' is not valid UTF-8"
