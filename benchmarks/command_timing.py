@@ -25,7 +25,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "configs" / "classical.yaml"
@@ -56,15 +56,22 @@ def datagen_command(code_dir: Path) -> list[str]:
 
 
 def time_command(
-    code: str, code_dir: Path, dataset: Path, out: Path, workers: int, size: tuple[int, int], frames: int
+    code: str,
+    code_dir: Path,
+    dataset: Path,
+    out: Path,
+    workers: int,
+    size: tuple[int, int],
+    frames: int,
+    extra: Sequence[str] = (),
 ) -> CommandRun:
-    """Run ``datagen build-masks`` once on a fresh ``out``; raises if it fails."""
+    """Run ``datagen build-masks`` once on a fresh ``out`` (``extra``: more options); raises if it fails."""
     shutil.rmtree(out, ignore_errors=True)
     # Each checkout with its own configs/classical.yaml: an older one may not know today's keys.
     config = Path(code_dir) / "configs" / "classical.yaml"
     argv = [*datagen_command(code_dir), "build-masks", "--config", str(config), "--dataset", str(dataset)]
     argv += ["--sequences", SEQUENCE, "--out", str(out), "--workers", str(workers), "--device", "cpu"]
-    argv += ["--set", f"data.target_size=[{size[0]},{size[1]}]", "--frames", f"0:{frames - 1}"]
+    argv += ["--set", f"data.target_size=[{size[0]},{size[1]}]", "--frames", f"0:{frames - 1}", *extra]
     env = {**os.environ, "PYTHONPATH": str(code_dir)}
     start = time.perf_counter()
     proc = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=str(code_dir))

@@ -25,6 +25,13 @@ worktree, benchmarks/common.py) or ``--baseline-code DIR`` (a checkout of
 older code) times that code's command in the same run, interleaved, for a
 before/after comparison; outputs of every run must be byte-identical.
 
+The ``tls`` section times the same whole command with ``--workers 2`` on
+the local cluster as it runs by default (TLS with the run's own
+certificate) and with ``--insecure-listen`` (plain TCP), alternating,
+``--tls-repeats`` times each (3), and prints the median wall time of each
+and their ratio (goal: TLS at most x1.05), with the load average before and
+after; the outputs of both must be byte-identical.
+
 Pipelines are registered in ``PIPELINES``: ``build-masks`` (the real stages
 of ``datagen build-masks`` with configs/classical.yaml, the default) and
 ``toy`` (tests/workflows/toy_run.py, the five-stage toy with the shape of
@@ -36,6 +43,7 @@ and on a worker the same work is done the same way.
     python benchmarks/scaling.py --frames 20 80
     PYTHONPATH=tests/workflows python benchmarks/scaling.py --pipeline toy --frames 20 80
     python benchmarks/scaling.py --sections command --command-frames 48 [--baseline-commit REV | --baseline-code DIR]
+    python benchmarks/scaling.py --sections tls --tls-frames 24 [--tls-repeats 3]
 """
 
 from __future__ import annotations
@@ -45,6 +53,7 @@ import concurrent.futures
 import json
 import multiprocessing
 import shutil
+import statistics
 import sys
 import time
 from dataclasses import dataclass
@@ -69,6 +78,10 @@ CONTROL_LOOPS = 5_000_000  # pure-Python loop of the machine check, ~1 s
 DEFAULT_REPEATS = 2  # best of N: the figures are taken on a shared, noisy machine
 COMMAND_FRAMES = 48
 CEILING_SHARE = 0.9  # the command's 2-vs-1 goal: min(RATIO_GOAL, CEILING_SHARE x the machine's ceiling)
+TLS_FRAMES = 24
+TLS_REPEATS = 3  # median of 3 runs per mode
+TLS_GOAL = 1.05  # the local cluster with TLS: at most this times the wall time without
+TLS_MODES = {"tls": (), "plain": ("--insecure-listen",)}  # the default, and plain TCP
 
 
 @dataclass(frozen=True)
@@ -358,6 +371,36 @@ def print_command(best: dict, ceiling: float, depth_alone: float, depth_ratio: f
     return summary
 
 
+def measure_tls(root: Path, frames: int, size: tuple[int, int], repeats: int) -> dict:
+    """Median wall seconds of ``build-masks --workers 2`` with TLS and without; the load; the ratio."""
+    dataset = _synthetic_dataset(root, frames, size)
+    load_before = command_timing.load_average() or float("nan")
+    walls: dict[str, list[float]] = {mode: [] for mode in TLS_MODES}
+    reference = None
+    for repeat in range(repeats):
+        order = list(TLS_MODES) if repeat % 2 == 0 else list(reversed(TLS_MODES))  # drift hits both alike
+        for mode in order:
+            out = root / f"tls-{mode}"
+            run = command_timing.time_command(mode, REPO, dataset, out, 2, size, frames, TLS_MODES[mode])
+            got = command_timing.output_bytes(out)
+            reference = got if reference is None else reference
+            if got != reference:
+                raise RuntimeError(f"--workers 2 ({mode}): outputs differ from the first run's")
+            walls[mode].append(run.wall_s)
+    load = (load_before, command_timing.load_average() or float("nan"))
+    medians = {mode: statistics.median(w) for mode, w in walls.items()}
+    ratio = medians["tls"] / medians["plain"]
+    print(
+        f"\nlocal cluster TLS: datagen build-masks --workers 2, {frames} frames of {size[1]}x{size[0]}, "
+        f"median of {repeats}; load average {load[0]:.2f} before, {load[1]:.2f} after"
+    )
+    for mode, w in walls.items():
+        print(f"{mode:<6} median {medians[mode]:>8.2f} s   runs " + ", ".join(f"{x:.2f}" for x in w))
+    verdict = "meets" if ratio <= TLS_GOAL else "above"
+    print(f"TLS vs plain TCP: x{ratio:.3f} the wall time ({verdict} the goal x{TLS_GOAL})")
+    return {"walls": walls, "medians": medians, "ratio": ratio, "goal": TLS_GOAL, "load": list(load)}
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--pipeline", choices=sorted(PIPELINES), default="build-masks")
@@ -365,8 +408,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--size", default=f"{DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}", help="HxW")
     p.add_argument("--root", type=Path, default=REPO / "out" / "bench" / "scaling", help="datasets and outputs")
     p.add_argument("--repeats", type=int, default=DEFAULT_REPEATS, help="best of N runs per configuration")
-    p.add_argument("--sections", nargs="+", choices=("stages", "command"), default=["stages", "command"])
+    p.add_argument("--sections", nargs="+", choices=("stages", "command", "tls"), default=["stages", "command", "tls"])
     p.add_argument("--command-frames", type=int, default=COMMAND_FRAMES, help="frames of the whole-command runs")
+    p.add_argument("--tls-frames", type=int, default=TLS_FRAMES, help="frames of the TLS-vs-plain runs")
+    p.add_argument("--tls-repeats", type=int, default=TLS_REPEATS, help="runs per mode (the median is kept)")
     common.add_baseline_options(p)
     p.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = p.parse_args(argv)
@@ -383,6 +428,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         best, ceiling, alone, ratio = measure_command(args.root, args.command_frames, size, args.repeats, codes)
         load = (load_before, command_timing.load_average() or float("nan"))
         figures["command"] = print_command(best, ceiling, alone, ratio, args.command_frames, size, load)
+    if "tls" in args.sections:
+        figures["tls"] = measure_tls(args.root, args.tls_frames, size, args.tls_repeats)
     if "stages" in args.sections:
         figures["stages"] = stage_section(args, size)
     if args.json:
