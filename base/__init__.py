@@ -27,7 +27,7 @@ _EXPORTS = {
     "section": "base.config",
     "setting": "base.config",
     "to_plain": "base.config",
-    "MAX_CONFIG_BYTES": "base.limits",
+    "MAX_IMAGE_SIDE": "base.limits",
     "image_size_problem": "base.limits",
     "TEMP_FILE": "base.files",
     "TEMP_TAG": "base.files",

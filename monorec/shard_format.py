@@ -29,7 +29,7 @@ from typing import Mapping, Optional, Union
 import h5py
 import numpy as np
 
-from base import image_size_problem
+from base import MAX_IMAGE_SIDE
 
 SHARD_SCHEMA_VERSION = 2  # bump when a reader of the old version would misread new files
 MANIFEST_NAME = "manifest.json"
@@ -152,9 +152,13 @@ def load_manifest(path: Union[str, Path]) -> dict:
     for key in ("target_size", "views", "frame_offsets", "dilation", "datasets"):
         if key not in layout:
             raise ShardError(f"the manifest's layout has no '{key}' entry", path)
-    size_problem = image_size_problem(layout["target_size"])  # what training and evaluation allocate per image
-    if size_problem is not None:
-        raise ShardError(f"the manifest's layout target_size: {size_problem}", path)
+    hw = layout["target_size"]  # what training and evaluation allocate per image: bounded before anything is read
+    if not (isinstance(hw, list) and len(hw) == 2 and all(type(s) is int and 0 < s <= MAX_IMAGE_SIDE for s in hw)):
+        raise ShardError(
+            f"the manifest's layout target_size must be [H, W], each side 1 to {MAX_IMAGE_SIDE} px "
+            f"(the image size limit), got {hw}",
+            path,
+        )
     return manifest
 
 

@@ -288,7 +288,7 @@ def test_a_manifest_image_size_past_the_limit_is_refused(built):
     with pytest.raises(ShardError) as err:
         ShardDataset(shards)
     assert str(err.value) == (
-        f"{path}: the manifest's layout target_size: each side must be at most 8192 px (the image size limit), "
+        f"{path}: the manifest's layout target_size must be [H, W], each side 1 to 8192 px (the image size limit), "
         "got [100000, 200000]"
     )
 
