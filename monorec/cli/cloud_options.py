@@ -55,8 +55,12 @@ def cloud_options_from_args(args: argparse.Namespace, drop: float = 0.0, seed: i
     """The :class:`CloudOptions` of the parsed flags.
 
     Raises:
-        ValueError: inconsistent values (the message says which).
+        ValueError: inconsistent values, or ``--out``/``--preview`` naming a
+            folder (the message says which).
     """
+    for option, path, example in (("--out", args.out, "cloud.ply"), ("--preview", args.preview, "cloud.png")):
+        if path is not None and Path(path).is_dir():  # checked before any work: the file is written at the end
+            raise ValueError(f"{option} {path} is a folder: give the file to write, e.g. {Path(path) / example}")
     return CloudOptions(
         min_depth=args.min_depth,
         max_depth=args.max_depth,

@@ -127,3 +127,16 @@ def test_evaluate_without_depth_targets_exits_2_and_writes_no_json(
     assert "these shards have no depth targets" in captured.err and f"--target {target}" in captured.err
     assert "nan" not in captured.out.lower()
     assert not path.exists()
+
+
+def test_pointcloud_out_or_preview_naming_a_folder_is_an_error_line(full_checkpoint, mask_shards, tmp_path, capsys):
+    folder = tmp_path / "clouds"
+    folder.mkdir()
+    argv = ["pointcloud", "--checkpoint", str(full_checkpoint), "--shards", str(mask_shards)]
+    assert main([*argv, "--out", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: --out {folder} is a folder: give the file to write, e.g. {folder / 'cloud.ply'}\n"
+    assert main([*argv, "--out", str(tmp_path / "c.ply"), "--preview", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: --preview {folder} is a folder: give the file to write, e.g. {folder / 'cloud.png'}\n"
+    assert list(folder.iterdir()) == [] and not (tmp_path / "c.ply").exists()

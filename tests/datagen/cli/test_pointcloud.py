@@ -133,6 +133,20 @@ def test_bad_input_exits_2_and_writes_nothing(small_synth, out, tmp_path, capsys
     assert message in capsys.readouterr().err and not (tmp_path / "x.ply").exists()
 
 
+def test_out_or_preview_naming_a_folder_is_an_error_line(small_synth, out, tmp_path, capsys):
+    folder = tmp_path / "clouds"
+    folder.mkdir()
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    assert pointcloud(small_synth, out, folder) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: --out {folder} is a folder: give the file to write, e.g. {folder / 'cloud.ply'}\n"
+    assert pointcloud(small_synth, out, tmp_path / "x.ply", "--preview", folder) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: --preview {folder} is a folder: give the file to write, e.g. {folder / 'cloud.png'}\n"
+    assert list(folder.iterdir()) == [] and not (tmp_path / "x.ply").exists()
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before  # no record, report or lock left
+
+
 def test_two_sequences_and_a_held_lock_are_refused(small_synth, out, tmp_path, capsys):
     argv = ["pointcloud", "--dataset", str(small_synth), "--sequences", "00", "01", "--masks", str(out)]
     assert main(argv + ["--out", str(tmp_path / "x.ply")]) == 2
