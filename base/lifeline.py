@@ -16,7 +16,9 @@ killed by hand. A child calls :func:`die_with_parent` first thing:
   id every :data:`WATCHDOG_POLL_S` and ends the process once it changed.
 
 Both check after arming that the parent is still ``parent_pid``: a parent
-that died before the child got here is caught too.
+that died before the child got here is caught too. A ``parent_pid`` that is
+not the direct parent (a ``forkserver`` start) is followed by the watchdog,
+by whether that pid still exists.
 """
 
 from __future__ import annotations
@@ -40,7 +42,9 @@ def die_with_parent(parent_pid: int, creator_thread_lasts: bool = True) -> str:
 
     Args:
         parent_pid: the parent's pid, as the parent saw it (``os.getpid()``
-            there), passed to the child.
+            there), passed to the child. It may be an ancestor further up (a
+            ``forkserver`` child's parent is the fork server): then the
+            watchdog follows that pid instead of the parent id.
         creator_thread_lasts: whether the parent thread that created this
             process lives as long as the process (its main thread does);
             False never uses PDEATHSIG (see the module docstring).
@@ -48,12 +52,15 @@ def die_with_parent(parent_pid: int, creator_thread_lasts: bool = True) -> str:
     Returns:
         ``"pdeathsig"`` or ``"watchdog"``: how this process will follow its parent.
     """
-    how = "pdeathsig" if creator_thread_lasts and _set_parent_death_signal(signal.SIGKILL) else "watchdog"
-    if how == "watchdog":
-        threading.Thread(target=_watch_parent, args=(parent_pid,), name="parent-watchdog", daemon=True).start()
-    if os.getppid() != parent_pid:  # the parent died before the guard was armed
+    direct = os.getppid() == parent_pid
+    if not direct and not _exists(parent_pid):  # the parent died before this process got here
         os._exit(ORPHAN_EXIT_CODE)
-    return how
+    pdeathsig = direct and creator_thread_lasts and _set_parent_death_signal(signal.SIGKILL)
+    if not pdeathsig:
+        threading.Thread(target=_watch_parent, args=(parent_pid, direct), name="parent-watchdog", daemon=True).start()
+    if direct and os.getppid() != parent_pid:  # it died while the guard was being armed
+        os._exit(ORPHAN_EXIT_CODE)
+    return "pdeathsig" if pdeathsig else "watchdog"
 
 
 def parent_pid_from_env(environ=os.environ) -> int:
@@ -73,7 +80,18 @@ def _set_parent_death_signal(sig: int) -> bool:
         return False
 
 
-def _watch_parent(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
+def _exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process of that pid: it exists
+        return True
+    return True
+
+
+def _watch_parent(parent_pid: int, direct: bool) -> None:
+    """End the process once the parent is gone: the parent id changed (reparented), or the pid is no more."""
+    while (os.getppid() == parent_pid) if direct else _exists(parent_pid):
         time.sleep(WATCHDOG_POLL_S)
     os._exit(ORPHAN_EXIT_CODE)

@@ -100,3 +100,41 @@ def test_pdeathsig_from_an_ended_thread_kills_the_child_early(tmp_path):
     finally:
         parent.kill()
         parent.wait()
+
+
+GRANDPARENT = textwrap.dedent(
+    """
+    import os, subprocess, sys, time
+    ready, top = sys.argv[1], os.getpid()
+    grandchild = (
+        "import time; from base.lifeline import die_with_parent; "
+        f"print(die_with_parent({top}), flush=True); open({ready!r}, 'w').close(); time.sleep(600)"
+    )
+    middle = f"import subprocess, sys, time; subprocess.Popen([sys.executable, '-c', {grandchild!r}]); time.sleep(600)"
+    subprocess.Popen([sys.executable, "-c", middle])
+    time.sleep(600)
+    """
+)
+
+
+def test_an_ancestor_that_is_not_the_parent_is_followed_by_its_pid(tmp_path):
+    """Like a ``forkserver`` worker: its parent is another process; it follows the pid it was given."""
+    ready = tmp_path / "ready"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    top = subprocess.Popen([sys.executable, "-c", GRANDPARENT, str(ready)], env=env, stdout=subprocess.DEVNULL)
+    tree: list = []
+    try:
+        proc_tree.wait_until(ready.exists, STARTED_S, "the grandchild to arm its guard")
+        tree = proc_tree.descendants(top.pid)
+        middle = [i for i in tree if i[0] in proc_tree.children(top.pid)]
+        grandchild = [i for i in tree if i not in middle]
+        assert len(middle) == 1 and len(grandchild) == 1
+        assert proc_tree.survivors(grandchild, 4 * WATCHDOG_POLL_S) != []  # its ancestor lives: so does it
+        top.kill()
+        top.wait()
+        assert proc_tree.survivors(grandchild, GONE_S) == []
+        assert proc_tree.survivors(middle, 0) != []  # the middle one has no guard: the grandchild did it alone
+    finally:
+        top.kill()
+        top.wait()
+        proc_tree.kill_all(tree, signal.SIGKILL)
