@@ -30,6 +30,7 @@ CUDA). On an existing cluster the user starts one worker per GPU (e.g.
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import ipaddress
 import logging
 import os
@@ -146,16 +147,22 @@ def check_cluster(options: ClusterOptions) -> None:
     """Check, before a command writes anything, that the cluster ``options`` name can be had.
 
     A LocalCluster's ``listen`` must be an address of this machine (a test
-    bind to a free port); a named scheduler's port must accept a connection.
-    A run that cannot start then fails before its output folder exists.
+    bind to a free port) and its TLS must be possible (``cryptography``, or
+    the user's files); a named scheduler's port must accept a connection;
+    ``--tls-*`` files must exist. A run that cannot start then fails before
+    its output folder exists.
 
     Raises:
         ClusterError: naming the address and why (exit code 2 in the CLI).
     """
     if options.in_process:
         return
+    if options.tls is not None:
+        security_for(options.tls)  # the files exist
     if options.scheduler is None:
         _check_bindable(options.listen)
+        if options.tls is None and not options.insecure_listen and importlib.util.find_spec("cryptography") is None:
+            local_security(options)  # raises the error naming the missing package
         return
     parts = urlsplit(options.scheduler)
     try:

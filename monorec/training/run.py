@@ -280,7 +280,6 @@ def _run(
     """Set up the stage's run on this rank (see :func:`train`) and train it."""
     spec = STAGES[cfg.stage]
     seed_everything(cfg.runtime.seed)
-    out.mkdir(parents=True, exist_ok=True)
     if inputs.verify:
         for folder in (inputs.shards, inputs.val_shards):
             if folder is not None:
@@ -290,10 +289,12 @@ def _run(
     check_monitor(cfg, spec, mask_metrics)
     model = _initial_model(cfg, spec, inputs.init, device, log)
     optimizer, scheduler, scaler = _optimization(model, cfg, device, log)
-    logs = RunLogs(out, cfg.trainer.tensorboard, enabled=ranks.main)
     state = TrainState(monitor_best=math.inf if cfg.trainer.monitor_mode == "min" else -math.inf)
     if inputs.resume is not None:
         state = _resume(Path(inputs.resume), cfg, model, optimizer, scheduler, scaler, ranks.world_size, log)
+    out.mkdir(parents=True, exist_ok=True)  # only now: a run that cannot start (a bad checkpoint) creates no folder
+    logs = RunLogs(out, cfg.trainer.tensorboard, enabled=ranks.main)
+    if inputs.resume is not None:
         logs.resume_at(state.epoch, state.step)
         log(f"resumed from {inputs.resume}: epoch {state.epoch} done, step {state.step}")
     if ranks.main:

@@ -99,6 +99,7 @@ def test_a_zero_byte_checkpoint_is_an_error_line(mask_shards, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "cannot start from this checkpoint: not a readable checkpoint: the file is empty" in err
     assert "Traceback" not in err
+    assert not out.exists()  # it failed before its work started: no run folder
 
 
 @pytest.fixture(scope="module")

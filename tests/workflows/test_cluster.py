@@ -77,6 +77,8 @@ def test_check_cluster_refuses_what_cannot_be_had():
         with pytest.raises(ClusterError) as err:
             check_cluster(ClusterOptions(scheduler=f"tcp://127.0.0.1:{port}"))
     assert str(err.value) == f"cannot connect to scheduler tcp://127.0.0.1:{port}: Connection refused"
+    with pytest.raises(ClusterError, match="TLS file not found: /nope"):
+        check_cluster(ClusterOptions(workers=2, tls=TLSFiles("/nope", "/nope", "/nope")))
     check_cluster(ClusterOptions(workers=1))
     check_cluster(ClusterOptions(workers=0, listen="8.8.8.8"))  # in-process: nothing listens
 
