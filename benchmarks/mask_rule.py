@@ -66,14 +66,20 @@ PIXEL_COLUMNS = ("iou", "precision", "recall")
 INSTANCE_COLUMNS = ("instance_recall", "parked_rejection")
 
 
-def dataset(data: Path, seed: int, frames: int, size: tuple[int, int]) -> Path:
+def dataset(data: Path, seed: int, frames: int, size: tuple[int, int], scenario: str = "default") -> Path:
     """The seed's synthetic sequence, rendered on first use."""
     from datagen.synth import synthesize
 
-    root = data / f"f{frames}-{size[0]}x{size[1]}" / f"seed{seed}"
+    root = data / _case(frames, size, scenario) / f"seed{seed}"
     if not (root / "gt" / SEQUENCE / "instances.json").exists():
-        synthesize(root, frames=frames, seed=seed, size=size)
+        synthesize(root, frames=frames, seed=seed, size=size, scenario=scenario)
     return root
+
+
+def _case(frames: int, size: tuple[int, int], scenario: str) -> str:
+    """The folder name of one length, size and scenario (the default scenario's as before)."""
+    name = f"f{frames}-{size[0]}x{size[1]}"
+    return name if scenario == "default" else f"{name}-{scenario}"
 
 
 def build(root: Path, out: Path, work: Path, config: Path, overrides: list[str], size: tuple[int, int]) -> None:
@@ -179,8 +185,8 @@ def run_suite(args, seeds, overrides: list[str], label: str) -> dict:
     pooled = {m: Counts() for m in limits}
     rows, notes = {}, []
     for seed in seeds:
-        root = dataset(args.data, seed, args.frames, args.size)
-        work = args.work / f"f{args.frames}-{args.size[0]}x{args.size[1]}" / f"seed{seed}"
+        root = dataset(args.data, seed, args.frames, args.size, args.scenario)
+        work = args.work / _case(args.frames, args.size, args.scenario) / f"seed{seed}"
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "masks"
             build(root, out, work, args.config, overrides, args.size)
@@ -218,6 +224,7 @@ def main() -> int:
     p.add_argument("--today", action="store_true", help="also run with issue 13's keys at their defaults")
     p.add_argument("--before", action="append", default=[], metavar="KEY=VALUE", help="the baseline's overrides")
     p.add_argument("--frames", type=int, default=FRAMES)
+    p.add_argument("--scenario", default="default", help="datagen synth's scenario (default, small-movers)")
     p.add_argument("--size", type=common.parse_size, default=SIZE)
     p.add_argument("--data", type=Path, default=Path(tempfile.gettempdir()) / "mask-rule-data")
     p.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "mask-rule-work")

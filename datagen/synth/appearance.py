@@ -108,7 +108,15 @@ def draw_car(
 
 
 def draw_pedestrian(
-    ctx: LayoutContext, *, x: float, z: float, vx: float, vz: float, yaw: float, motion: str
+    ctx: LayoutContext,
+    *,
+    x: float,
+    z: float,
+    vx: float,
+    vz: float,
+    yaw: float,
+    motion: str,
+    roles: tuple[str, ...] = (),
 ) -> ob.Movable:
     """A pedestrian of drawn height with different shirt and trouser colours.
 
@@ -120,6 +128,7 @@ def draw_pedestrian(
         vz: Velocity along the street (m/frame).
         yaw: Heading (radians, 0 = along +z).
         motion: Motion kind (``params.MOTION_*``).
+        roles: Hard cases it is placed for.
     """
     rng = ctx.rng
     shirt, trousers = rng.choice(len(_CLOTHES), size=2, replace=False)
@@ -137,4 +146,5 @@ def draw_pedestrian(
         colour2=_CLOTHES[trousers],
         plain=False,
         key=int(rng.integers(0, 2**20)),
+        roles=roles,
     )

@@ -3,9 +3,11 @@
 Every scene is built in two passes. The first places one object for each
 hard case of ``params.HARD_CASES`` so that it shows within the first
 ``HARD_CASE_FRAMES`` frames (see docs/synthetic.md for the construction of
-each); the second fills the street with a car creeping along the kerb,
-parked cars, oncoming traffic, crossing cars at the further intersections
-and pedestrians. Every object is
+each), then, when the parameters ask for them, the small movers of
+:mod:`datagen.synth.small_movers` (from their own random stream); the
+second fills the street with a car creeping along the kerb, parked cars,
+oncoming traffic, crossing cars at the further intersections and
+pedestrians. Every object is
 checked against all earlier ones (and the camera's own car) for overlapping
 footprints over all frames of the scene and redrawn (or, for fillers,
 dropped) when it collides.
@@ -29,6 +31,7 @@ from datagen.synth.params import HARD_CROSSING, HARD_PLAIN_MOVING, INSTANCE_CLAS
 from datagen.synth.parked import fill_kerb, near_parked_car, occluded_parked_car
 from datagen.synth.pedestrians import fill_pedestrians
 from datagen.synth.placement import CameraTrack, LayoutContext, Placer
+from datagen.synth.small_movers import place_small_movers, wanted
 from datagen.synth.street import Street
 from datagen.synth.traffic import (
     crossing_car,
@@ -84,6 +87,7 @@ def build_objects(
     intrinsics: Intrinsics,
     frames: int,
     params: SceneParams,
+    movers_rng: np.random.Generator | None = None,
 ) -> list[ob.Movable]:
     """Place the movable objects of a scene.
 
@@ -94,14 +98,16 @@ def build_objects(
         intrinsics: Camera intrinsics (for the field of view).
         frames: Number of frames.
         params: Scene parameters.
+        movers_rng: The random generator of the small movers (needed when
+            ``params`` asks for them; the other objects' draws do not use it).
 
     Returns:
         The objects that can be seen in at least one frame, with track ids
-        1, 2, ... in placement order (hard cases first).
+        1, 2, ... in placement order (hard cases first, then the small movers).
 
     Raises:
-        RuntimeError: If the hard cases could not be placed (not expected for
-            any seed; the tests run many).
+        RuntimeError: If the hard cases or the small movers could not be
+            placed (not expected for any seed; the tests run many).
     """
     half_fov = math.atan2(max(intrinsics.cx, intrinsics.width - intrinsics.cx), intrinsics.fx)
     placer = Placer(camera, frames, params.collision_margin_m)
@@ -113,6 +119,10 @@ def build_objects(
         placer.undo(mark)
     else:
         raise RuntimeError("could not place the hard-case objects of this scene")
+    if wanted(ctx):
+        if movers_rng is None:
+            raise ValueError("the scene parameters ask for small movers but no random generator was given for them")
+        place_small_movers(dataclasses.replace(ctx, rng=movers_rng))
     z_from = camera.z[0] - 10.0
     z_to = camera.z[-1] + params.populate_ahead_m
     kerb_crawler(ctx)

@@ -9,6 +9,7 @@ otherwise. Axes follow KITTI: x right, y down, z forward.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 # --- Fixed conventions (outside code reads files written with these) --------
@@ -62,6 +63,16 @@ HARD_CASES = (
     HARD_OCCLUDED_PARKED,
     HARD_CROSSING,
 )
+#: The small-mover cases (issue 26), placed only when the scene parameters ask
+#: for them (the ``small-movers`` scenario): they last the whole sequence.
+HARD_FAR_ONCOMING = "far_oncoming"
+HARD_CROSSING_PEDESTRIAN = "crossing_pedestrian"
+HARD_PARKED_BESIDE_MOVER = "parked_beside_mover"
+SMALL_MOVER_CASES = (HARD_FAR_ONCOMING, HARD_CROSSING_PEDESTRIAN, HARD_PARKED_BESIDE_MOVER)
+#: Image size (H, W) at which the small movers' pixel sizes are given; the
+#: scene geometry does not depend on the image size (``fx`` is a share of W),
+#: so at another size an object covers about (W / 512)^2 times as many pixels.
+REFERENCE_SIZE = (256, 512)
 #: The hard cases are staged within the first this many frames.
 HARD_CASE_FRAMES = 10
 #: "Near" means visible surface closer than this (camera z, metres).
@@ -137,6 +148,22 @@ class SceneParams:
         noise_sigma: Standard deviation of the per-image Gaussian pixel noise,
             in grey levels (0..255).
         sun_elevation_rad: Range of the sun's elevation above the horizon.
+        far_oncoming_cars: Small-mover case: oncoming cars far over the
+            whole sequence, placed so that their largest projected size (at
+            the last frame, at ``REFERENCE_SIZE``) is drawn from
+            ``far_oncoming_peak_pixels`` (0 = none, the default scenes).
+        far_oncoming_peak_pixels: That size range, pixels at ``REFERENCE_SIZE``.
+        far_oncoming_speed: Their speed range (m/frame).
+        crossing_pedestrians: Small-mover case: pedestrians crossing the
+            carriageway ahead at walking speed for the whole sequence
+            (0 = none).
+        crossing_pedestrian_speed: Their speed range (m/frame; 1-1.5 m/s).
+        crossing_pedestrian_peak_pixels: Their largest projected size range,
+            pixels at ``REFERENCE_SIZE``.
+        parked_beside_movers: Small-mover case: beside each far oncoming car
+            a parked car at the left kerb (next to it in the image when it is
+            nearest), beside each crossing pedestrian a standing one next to
+            its path.
     """
 
     lane_width_m: float = 3.0
@@ -191,6 +218,22 @@ class SceneParams:
     noise_sigma: float = 1.5
     sun_elevation_rad: tuple[float, float] = (0.5, 1.0)
 
+    far_oncoming_cars: int = 0
+    far_oncoming_peak_pixels: tuple[float, float] = (950.0, 1450.0)
+    far_oncoming_speed: tuple[float, float] = (0.6, 1.3)
+    crossing_pedestrians: int = 0
+    crossing_pedestrian_speed: tuple[float, float] = (0.1, 0.15)
+    crossing_pedestrian_peak_pixels: tuple[float, float] = (360.0, 580.0)
+    parked_beside_movers: bool = False
 
-#: The parameters :func:`datagen.synth.synthesize` uses.
+
+#: The parameters :func:`datagen.synth.synthesize` uses by default.
 DEFAULT_PARAMS = SceneParams()
+#: The default scenes plus the small-mover cases of issue 26: a far oncoming
+#: car, two pedestrians crossing at walking speed, and a parked object of the
+#: same class beside each.
+SMALL_MOVERS_PARAMS = dataclasses.replace(
+    DEFAULT_PARAMS, far_oncoming_cars=1, crossing_pedestrians=2, parked_beside_movers=True
+)
+#: Scenario name -> scene parameters (``datagen synth --scenario``).
+SCENARIOS = {"default": DEFAULT_PARAMS, "small-movers": SMALL_MOVERS_PARAMS}

@@ -10,6 +10,7 @@ far, and the camera's horizontal half field of view; the placement helpers
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable
 
 import numpy as np
 
@@ -61,7 +62,8 @@ class Placer:
     """Keeps placed objects and tests new ones for collisions.
 
     The camera's own car is the first footprint track; every object added
-    after it must not overlap any earlier track at any frame.
+    after it must not overlap any earlier track at any frame, nor be refused
+    by a veto (:meth:`add_veto`; none unless the small movers add them).
 
     Args:
         camera: The camera positions.
@@ -76,11 +78,18 @@ class Placer:
         half = np.array([_EGO_HALF_WIDTH_M, (_EGO_AHEAD_M + _EGO_BEHIND_M) / 2.0])
         self.tracks = [ob.Footprints(centre, np.eye(2), half + margin / 2.0)]
         self.objects: list[ob.Movable] = []
+        self.vetoes: list[tuple[int, Callable[[ob.Movable], bool]]] = []
 
     def fits(self, obj: ob.Movable) -> bool:
-        """Whether ``obj``'s footprint overlaps no placed one (nor the camera car) at any frame."""
+        """Whether ``obj`` overlaps no placed object (nor the camera car) at any frame and no veto refuses it."""
         new = ob.footprints(obj, self.frames, self.margin)
-        return not any(ob.overlap_frames(new, t).any() for t in self.tracks)
+        if any(ob.overlap_frames(new, t).any() for t in self.tracks):
+            return False
+        return not any(refuses(obj) for _, refuses in self.vetoes)
+
+    def add_veto(self, refuses: Callable[[ob.Movable], bool]) -> None:
+        """Refuse every later object for which ``refuses(obj)`` is true (undone with the objects placed before it)."""
+        self.vetoes.append((len(self.objects), refuses))
 
     def add(self, obj: ob.Movable) -> None:
         """Place ``obj`` (without testing it)."""
@@ -95,6 +104,7 @@ class Placer:
         """Remove the objects placed since :meth:`mark` returned ``mark``."""
         del self.objects[mark:]
         del self.tracks[mark + 1 :]
+        self.vetoes = [(at, refuses) for at, refuses in self.vetoes if at <= mark]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -33,6 +33,7 @@ _STREAM_CAMERA = 1
 _STREAM_STREET = 2
 _STREAM_OBJECTS = 3
 _STREAM_LIGHT = 4
+_STREAM_SMALL_MOVERS = 6  # 5 is the per-image noise (synthesize.py)
 #: Exposure factors are kept within this many standard deviations.
 _EXPOSURE_CLIP_SIGMA = 3.0
 
@@ -107,7 +108,15 @@ def build_scene(seed: int, frames: int, size: tuple[int, int], params: ScenePara
     street_from_world = street_poses[0]
     camera = CameraTrack.from_poses(street_from_world[None] @ poses)
     street = build_street(np.random.default_rng([seed, _STREAM_STREET]), float(camera.z[-1]), params)
-    objects = build_objects(np.random.default_rng([seed, _STREAM_OBJECTS]), street, camera, intrinsics, frames, params)
+    objects = build_objects(
+        np.random.default_rng([seed, _STREAM_OBJECTS]),
+        street,
+        camera,
+        intrinsics,
+        frames,
+        params,
+        movers_rng=np.random.default_rng([seed, _STREAM_SMALL_MOVERS]),
+    )
     light = np.random.default_rng([seed, _STREAM_LIGHT])
     elevation = light.uniform(*params.sun_elevation_rad)
     azimuth = light.uniform(-math.pi, math.pi)

@@ -22,6 +22,8 @@ from datagen.synth.params import (
     HARD_CASE_FRAMES,
     HARD_CASES,
     MOTION_PARKED,
+    SCENARIOS,
+    SMALL_MOVER_CASES,
     STEREO_BASELINE_M,
 )
 from datagen.synth.render import CameraView, finish_image, render_view
@@ -54,6 +56,7 @@ class SynthResult:
             least one frame.
         hard_cases: Hard case name -> track ids of the visible objects
             placed for it (see docs/synthetic.md).
+        scenario: The scenario (``params.SCENARIOS``) the scene was drawn with.
     """
 
     out_dir: Path
@@ -65,9 +68,10 @@ class SynthResult:
     moving_instances: int
     parked_instances: int
     hard_cases: dict[str, tuple[int, ...]]
+    scenario: str = "default"
 
 
-def _validate(out_dir, frames, seed, size, sequence, progress) -> tuple[Path, tuple[int, int]]:
+def _validate(out_dir, frames, seed, size, sequence, progress, scenario) -> tuple[Path, tuple[int, int]]:
     if not isinstance(out_dir, (str, os.PathLike)):
         raise ValueError(f"out_dir must be a path, got {out_dir!r}")
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)):
@@ -91,6 +95,8 @@ def _validate(out_dir, frames, seed, size, sequence, progress) -> tuple[Path, tu
         raise ValueError(f"sequence must be a non-empty name of letters, digits, '_' or '-', got {sequence!r}")
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be callable or None, got {progress!r}")
+    if not isinstance(scenario, str) or scenario not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}")
     return Path(out_dir), (int(height), int(width))
 
 
@@ -167,9 +173,14 @@ def _instance_record(obj: Movable, oi: int, tally: _Tally) -> dict:
     }
 
 
-def _instances_json(scene: Scene, sequence: str, tally: _Tally) -> dict:
+def _instances_json(scene: Scene, sequence: str, tally: _Tally, scenario: str) -> dict:
     records = [_instance_record(o, oi, tally) for oi, o in enumerate(scene.objects) if tally.pixels[oi].any()]
-    cases = {case: [r["id"] for r in records if case in r["hard_cases"]] for case in HARD_CASES}
+    # The default scenario's table keeps its earlier keys (its files are byte-identical to before issue 26).
+    names = HARD_CASES if scenario == "default" else HARD_CASES + SMALL_MOVER_CASES
+    cases = {case: [r["id"] for r in records if case in r["hard_cases"]] for case in names}
+    generator = {"name": "datagen synth", "seed": scene.seed, "hard_case_frames": HARD_CASE_FRAMES}
+    if scenario != "default":
+        generator["scenario"] = scenario
     return {
         "format": writer.GT_FORMAT,
         "version": writer.GT_VERSION,
@@ -179,7 +190,7 @@ def _instances_json(scene: Scene, sequence: str, tally: _Tally) -> dict:
         "image_size": list(scene.size),
         "classes": {str(k): v for k, v in CLASS_NAMES.items()},
         "units": {"speed": "m/frame", "min_depth_m": "m", "pixels": "pixels"},
-        "generator": {"name": "datagen synth", "seed": scene.seed, "hard_case_frames": HARD_CASE_FRAMES},
+        "generator": generator,
         "hard_cases": cases,
         "instances": records,
     }
@@ -192,6 +203,7 @@ def synthesize(
     size: tuple[int, int] = (256, 512),
     sequence: str = "00",
     progress: Callable[[int, int], None] | None = None,
+    scenario: str = "default",
 ) -> SynthResult:
     """Render a synthetic street sequence in the KITTI Odometry layout.
 
@@ -209,6 +221,10 @@ def synthesize(
         size: Image (height, width) in pixels, multiples of 32.
         sequence: Sequence name (folder name).
         progress: Called as ``progress(done, total)`` after each frame.
+        scenario: ``default``, or ``small-movers``: the same street and hard
+            cases plus the small-mover cases of docs/synthetic.md (far
+            oncoming cars, crossing pedestrians, parked objects beside them),
+            present in every frame.
 
     Returns:
         A summary of what was written.
@@ -216,10 +232,10 @@ def synthesize(
     Raises:
         ValueError: On invalid arguments.
     """
-    out, size = _validate(out_dir, frames, seed, size, sequence, progress)
+    out, size = _validate(out_dir, frames, seed, size, sequence, progress, scenario)
     start = time.perf_counter()
     frames, seed = int(frames), int(seed)
-    scene = build_scene(seed, frames, size)
+    scene = build_scene(seed, frames, size, SCENARIOS[scenario])
     paths = writer.SequencePaths(out, sequence)
     writer.remove_stale(paths, frames)
     write_text_atomic(paths.calib, format_calib(scene.intrinsics, STEREO_BASELINE_M))
@@ -230,7 +246,7 @@ def synthesize(
         _write_frame(scene, paths, frame, tally)
         if progress is not None:
             progress(frame + 1, frames)
-    table = _instances_json(scene, sequence, tally)
+    table = _instances_json(scene, sequence, tally, scenario)
     writer.write_json(paths.instances_json, table)
     states = [r["state"] for r in table["instances"]]
     return SynthResult(
@@ -243,4 +259,5 @@ def synthesize(
         moving_instances=states.count("moving"),
         parked_instances=states.count(MOTION_PARKED),
         hard_cases={k: tuple(v) for k, v in table["hard_cases"].items()},
+        scenario=scenario,
     )
