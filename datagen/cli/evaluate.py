@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "evaluate",
         help="evaluate masks against ground truth",
         description="Pixel precision, recall and IoU (pooled over frames), moving-instance recall (>= 50% of an "
-        "instance-frame covered) and parked rejection (>= 90% not covered), per sequence and overall, against "
+        "instance-frame covered) and parked rejection (>= 90% not covered), per sequence and overall, and the "
+        "instance-frames the run left undecided with how many of them the ground truth calls moving, against "
         "ground truth in the layout `datagen synth` writes (docs/evaluation.md).",
     )
     p.add_argument("--pred", type=Path, required=True, help="output folder of datagen build-masks")

@@ -28,6 +28,16 @@ Figures, pooled over the evaluated frames (per sequence and overall):
 ``min_pixels`` (default 1: every visible instance-frame) leaves out smaller
 instance-frames from the two instance figures; the report always gives the
 figures for every instance-frame too.
+
+Undecided instance-frames (issue 26): where the prediction has its
+per-instance decisions (``aux/<frame>.json``), the instance-frames it left
+*undecided* (not in the mask, no ratio anywhere) are counted, and how many of
+them the ground truth calls moving or parked. A decision record is the GT
+instance of its frame whose label value equals its ``id`` and whose pixel
+count (at the prediction's size) equals its ``pixels``: true for the
+``files`` instance backend reading the GT's own instance PNGs; records of
+another instance source (Mask R-CNN's ids 1..N) count as without a GT
+instance. Their size limit is the record's ``pixels``.
 """
 
 from __future__ import annotations
@@ -35,7 +45,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 from PIL import Image
@@ -50,6 +60,7 @@ EVALUATION_SCHEMA_VERSION = 1
 FOUND_COVERAGE = 0.5  # a moving instance-frame is found when >= 50% of it is predicted
 REJECTED_UNCOVERED = 0.9  # a parked instance-frame is rejected when >= 90% of it is not
 MOVING_STATE, PARKED_STATE = "moving", "parked"
+UNDECIDED = "undecided"  # the decision of aux/<frame>.json an undecided instance has
 
 
 class GroundTruthError(ValueError):
@@ -67,6 +78,14 @@ class Counts:
         parked, parked_rejected: parked instance-frames and those rejected.
         moving_all, moving_found_all, parked_all, parked_rejected_all: the
             same without the size limit.
+        decision_frames: frames whose per-instance decisions were read (the
+            counts below cover these only).
+        instances, undecided: the prediction's instance-frames (with >=
+            min_pixels pixels) and those it left undecided.
+        undecided_moving, undecided_parked: undecided ones the GT calls
+            moving / parked (the rest have no GT instance, module docstring).
+        instances_all, undecided_all, undecided_moving_all,
+            undecided_parked_all: the same without the size limit.
     """
 
     frames: int = 0
@@ -82,6 +101,15 @@ class Counts:
     moving_found_all: int = 0
     parked_all: int = 0
     parked_rejected_all: int = 0
+    decision_frames: int = 0
+    instances: int = 0
+    undecided: int = 0
+    undecided_moving: int = 0
+    undecided_parked: int = 0
+    instances_all: int = 0
+    undecided_all: int = 0
+    undecided_moving_all: int = 0
+    undecided_parked_all: int = 0
 
     def add(self, other: "Counts") -> None:
         """Add ``other``'s counts to these, field by field."""
@@ -89,7 +117,11 @@ class Counts:
             setattr(self, name, getattr(self, name) + getattr(other, name))
 
     def figures(self) -> dict[str, Optional[float]]:
-        """precision, recall, iou, instance_recall, parked_rejection (+ ``_all`` variants); None = nothing to count."""
+        """precision, recall, iou, instance_recall, parked_rejection, undecided_share (+ ``_all`` variants).
+
+        ``undecided_share``: undecided instance-frames over the prediction's
+        instance-frames (of the frames with decisions). None = nothing to count.
+        """
 
         def share(num: int, den: int) -> Optional[float]:
             return num / den if den else None
@@ -100,11 +132,18 @@ class Counts:
             "parked_rejection": share(self.parked_rejected, self.parked),
             "instance_recall_all": share(self.moving_found_all, self.moving_all),
             "parked_rejection_all": share(self.parked_rejected_all, self.parked_all),
+            "undecided_share": share(self.undecided, self.instances),
+            "undecided_share_all": share(self.undecided_all, self.instances_all),
         }
 
 
 def frame_counts(
-    pred: np.ndarray, gt: np.ndarray, labels: np.ndarray, states: dict[int, str], min_pixels: int = 1
+    pred: np.ndarray,
+    gt: np.ndarray,
+    labels: np.ndarray,
+    states: dict[int, str],
+    min_pixels: int = 1,
+    decisions: Optional[Sequence[Mapping]] = None,
 ) -> Counts:
     """Counts of one frame.
 
@@ -114,6 +153,8 @@ def frame_counts(
         labels: (H, W) integer instance labels (0 background).
         states: label value -> ``"moving"`` or ``"parked"`` (other labels are ignored).
         min_pixels: instance-frames smaller than this are left out of ``moving``/``parked``.
+        decisions: the prediction's per-instance records of the frame (``id``,
+            ``pixels``, ``decision`` of ``aux/<frame>.json``), None when it has none.
     """
     if pred.shape != gt.shape or labels.shape != gt.shape:
         raise GroundTruthError(f"shapes differ: prediction {pred.shape}, GT {gt.shape}, labels {labels.shape}")
@@ -143,7 +184,33 @@ def frame_counts(
             c.parked_rejected_all += rejected
             c.parked += big
             c.parked_rejected += big and rejected
+    if decisions is not None:
+        _count_decisions(c, decisions, dict(zip(values.tolist(), pixels.tolist())), states, min_pixels)
     return c
+
+
+def _count_decisions(
+    c: Counts, decisions: Sequence[Mapping], gt_pixels: dict[int, int], states: dict[int, str], min_pixels: int
+) -> None:
+    """Add one frame's decision records to ``c`` (module docstring: which GT instance a record is)."""
+    c.decision_frames += 1
+    for record in decisions:
+        n = int(record["pixels"])
+        big = n >= min_pixels
+        c.instances_all += 1
+        c.instances += big
+        if record["decision"] != UNDECIDED:
+            continue
+        value = int(record["id"])
+        state = states.get(value) if value != 0 and gt_pixels.get(value) == n else None
+        c.undecided_all += 1
+        c.undecided += big
+        if state == MOVING_STATE:
+            c.undecided_moving_all += 1
+            c.undecided_moving += big
+        elif state == PARKED_STATE:
+            c.undecided_parked_all += 1
+            c.undecided_parked += big
 
 
 # ------------------------------------------------------------------- reading
@@ -192,6 +259,21 @@ def read_labels(gt_root: Path, sequence: str, frame_id: int, hw: tuple[int, int]
     except FileNotFoundError:
         raise GroundTruthError(f"{path}: GT instance PNG not found") from None
     return _to_size(labels, hw)
+
+
+def read_decisions(pred_root: Path, sequence: str, frame_id: int) -> Optional[list[dict]]:
+    """The per-instance records of a predicted frame (``aux/<frame>.json``), None when it has none.
+
+    Raises:
+        GroundTruthError: the file exists but is not an aux record (or a record lacks ``id``, ``pixels``, ``decision``).
+    """
+    if not outputs.aux_json_path(pred_root, sequence, frame_id).is_file():
+        return None
+    try:
+        records = outputs.read_aux(pred_root, sequence, frame_id)["instances"]
+        return [{"id": int(r["id"]), "pixels": int(r["pixels"]), "decision": str(r["decision"])} for r in records]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise GroundTruthError(f"sequence {sequence} frame {frame_id}: unreadable decisions: {exc}") from None
 
 
 # ------------------------------------------------------------------ evaluate
@@ -275,7 +357,8 @@ def evaluate_masks(
             pred = outputs.load_mask_file(predicted[frame_id])
             gt = _to_size(np.load(truth[frame_id], allow_pickle=False).astype(bool), pred.shape)
             labels = read_labels(gt_root, seq, frame_id, pred.shape)
-            counts.add(frame_counts(pred, gt, labels, states, min_pixels))
+            decisions = read_decisions(pred_root, seq, frame_id)
+            counts.add(frame_counts(pred, gt, labels, states, min_pixels, decisions))
         if counts.frames == 0:
             raise GroundTruthError(f"sequence {seq}: no frame has both a predicted and a GT mask")
         result.sequences[seq] = counts
@@ -315,7 +398,26 @@ def format_table(result: MaskEvaluation) -> str:
         f"instance-frames: {o.moving} moving ({o.moving_found} found), {o.parked} parked ({o.parked_rejected} rejected)"
         + (f"; all sizes: {o.moving_all} moving, {o.parked_all} parked" if size else "")
     )
+    lines.append(undecided_line(o, size))
     for seq, frames in result.missing.items():
         if frames:
             lines.append(f"sequence {seq}: {len(frames)} GT frame(s) without a predicted mask were not evaluated")
     return "\n".join(lines)
+
+
+def undecided_line(c: Counts, size: str = "") -> str:
+    """One line on the undecided instance-frames of ``c`` (``size``: the size limit's label, empty for none)."""
+    if not c.decision_frames:
+        return "undecided instance-frames: no per-instance decisions (aux/<frame>.json) in the prediction"
+    share = c.figures()["undecided_share"]
+    line = (
+        f"undecided instance-frames{size}: {c.undecided} of {c.instances}"
+        + ("" if share is None else f" ({100 * share:.0f}%)")
+        + f", GT moving {c.undecided_moving}, parked {c.undecided_parked}, "
+        f"no GT instance {c.undecided - c.undecided_moving - c.undecided_parked}"
+    )
+    if size:
+        line += f"; all sizes: {c.undecided_all} of {c.instances_all}, GT moving {c.undecided_moving_all}"
+    if c.decision_frames < c.frames:
+        line += f" ({c.decision_frames} of {c.frames} frames have decisions)"
+    return line

@@ -113,3 +113,72 @@ def test_missing_prediction_is_an_error(tmp_path):
     write_gt(tmp_path / "gt")
     with pytest.raises(GroundTruthError, match="no predicted masks"):
         evaluate_masks(tmp_path / "nothing", tmp_path / "gt")
+
+
+def record(value, pixels, decision):
+    return {"id": value, "pixels": pixels, "decision": decision}
+
+
+def test_undecided_instance_frames_are_counted_by_their_ground_truth_state():
+    lab = labels()
+    decisions = [record(MOVING, 16, "undecided"), record(PARKED, 12, "undecided"), record(7, 30, "undecided")]
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, decisions=decisions)
+    assert (c.decision_frames, c.instances, c.undecided) == (1, 3, 3)
+    assert (c.undecided_moving, c.undecided_parked) == (1, 1)  # id 7 is no GT instance of the frame
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, min_pixels=13, decisions=decisions)
+    assert (c.instances, c.undecided, c.undecided_moving, c.undecided_parked) == (2, 2, 1, 0)
+    assert (c.instances_all, c.undecided_all, c.undecided_moving_all, c.undecided_parked_all) == (3, 3, 1, 1)
+    assert c.figures()["undecided_share"] == 1.0
+
+
+def test_a_record_of_another_instance_source_is_no_gt_instance():
+    lab = labels()
+    decided = [record(MOVING, 16, "moving"), record(PARKED, 12, "static")]
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, decisions=decided)
+    assert (c.instances, c.undecided, c.figures()["undecided_share"]) == (2, 0, 0.0)
+    other = [record(MOVING, 15, "undecided")]  # the GT instance's value, another mask (pixel counts differ)
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, decisions=other)
+    assert (c.undecided, c.undecided_moving, c.undecided_parked) == (1, 0, 0)
+    none = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES)
+    assert (none.decision_frames, none.instances) == (0, 0) and none.figures()["undecided_share"] is None
+
+
+def write_aux(pred, frame, records):
+    doc = {"schema_version": outputs.AUX_SCHEMA_VERSION, "frame_id": frame, "instances": records}
+    path = outputs.aux_json_path(pred, "00", frame)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc))
+
+
+def test_evaluate_counts_the_undecided_of_the_aux_records(tmp_path):
+    write_gt(tmp_path / "gt", frames=(0, 1, 2))
+    pred = tmp_path / "pred"
+    for f in (0, 1, 2):
+        outputs.write_mask(pred, "00", f, np.zeros((H, W), bool))
+    write_aux(pred, 0, [record(MOVING, 16, "undecided"), record(PARKED, 12, "static")])
+    write_aux(pred, 1, [record(MOVING, 16, "undecided"), record(PARKED, 12, "undecided")])
+    result = evaluate_masks(pred, tmp_path / "gt")  # frame 2 has no decisions
+    c = result.overall
+    assert (c.frames, c.decision_frames, c.instances, c.undecided) == (3, 2, 4, 3)
+    assert (c.undecided_moving, c.undecided_parked) == (2, 1)
+    doc = result.to_json()
+    assert doc["overall"]["counts"]["undecided_moving"] == 2 and doc["overall"]["figures"]["undecided_share"] == 0.75
+    table = format_table(result)
+    assert "undecided instance-frames: 3 of 4 (75%), GT moving 2, parked 1, no GT instance 0" in table
+    assert "(2 of 3 frames have decisions)" in table
+
+
+def test_unreadable_decisions_are_an_error(tmp_path):
+    write_gt(tmp_path / "gt")
+    pred = tmp_path / "pred"
+    outputs.write_mask(pred, "00", 0, np.zeros((H, W), bool))
+    write_aux(pred, 0, [{"id": MOVING}])
+    with pytest.raises(GroundTruthError, match="unreadable decisions"):
+        evaluate_masks(pred, tmp_path / "gt")
+
+
+def test_no_decisions_in_the_prediction_is_said(tmp_path):
+    write_gt(tmp_path / "gt")
+    outputs.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
+    result = evaluate_masks(tmp_path / "pred", tmp_path / "gt")
+    assert "no per-instance decisions" in format_table(result)
