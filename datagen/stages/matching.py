@@ -169,11 +169,17 @@ def instance_iou(a: Instances, b: Instances) -> np.ndarray:
     return out
 
 
-def best_matches(current: Instances, other: Instances, *, iou_threshold: float) -> tuple[np.ndarray, np.ndarray]:
+def best_matches(
+    current: Instances, other: Instances, *, iou_threshold: float, mutual: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """The best same-class match in ``other`` of each instance of ``current``.
 
     A match needs IoU >= ``iou_threshold`` and IoU > 0 (disjoint masks never
-    match, even with a threshold of 0). Ties go to the lower index.
+    match, even with a threshold of 0). Ties go to the lower index. With
+    ``mutual`` (``match.mutual``) the instance must also be its match's best
+    same-class instance in ``current``: where a mover passes a parked object
+    of its class, its mask may overlap the other's next mask more than its own,
+    and the link would jump between the two.
 
     Returns:
         index: (N,) int64 index into ``other``, -1 where unmatched.
@@ -188,18 +194,20 @@ def best_matches(current: Instances, other: Instances, *, iou_threshold: float) 
     index = iou.argmax(axis=1)
     best = iou[np.arange(n), index]
     ok = (best >= iou_threshold) & (best > 0)
+    if mutual:
+        ok &= iou.argmax(axis=0)[index] == np.arange(n)
     return np.where(ok, index, -1).astype(np.int64), np.where(ok, best, 0.0)
 
 
 def linked_matches(
-    current: Instances, chain: Sequence[Optional[Instances]], *, iou_threshold: float
+    current: Instances, chain: Sequence[Optional[Instances]], *, iou_threshold: float, mutual: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Follow every instance of t along ``chain`` (frames t+-1, t+-2, ... in that order).
 
     The link into ``chain[s]`` is the :func:`best_matches` match, in
     ``chain[s]``, of the instance reached in ``chain[s-1]`` (of t itself for
     ``s = 0``). A track ends at the first frame without a match (or a None
-    frame: absent, or its stage failed).
+    frame: absent, or its stage failed). ``mutual``: as in :func:`best_matches`.
 
     Returns:
         index: (S, N) int64, the instance reached in each frame, -1 once the track has ended.
@@ -212,7 +220,7 @@ def linked_matches(
     for s, other in enumerate(chain):
         if other is None:
             break
-        best, best_iou = best_matches(here, other, iou_threshold=iou_threshold)
+        best, best_iou = best_matches(here, other, iou_threshold=iou_threshold, mutual=mutual)
         alive = reached >= 0
         safe = np.where(alive, reached, 0)
         index[s] = np.where(alive, best[safe] if len(best) else -1, -1)
@@ -230,6 +238,9 @@ def match_frame(
     moving_ratio_threshold: float,
     earlier: Optional[Sequence[Optional[ScoredInstances]]] = None,
     later: Optional[Sequence[Optional[ScoredInstances]]] = None,
+    mutual: bool = False,
+    weighting: str = "none",
+    min_ratios: int = 1,
 ) -> MatchResult:
     """Decide every instance of frame t and build its auxiliary mask.
 
@@ -243,6 +254,11 @@ def match_frame(
         earlier: for track pooling, those of t-2, t-3, ... (outwards; None
             where absent); None: no track pooling (records carry no track).
         later: the same for t+2, t+3, ...
+        mutual: ``match.mutual``: only mutual best matches link (:func:`best_matches`).
+        weighting: ``match.weighting``: ``none`` (the mean of the ratios) or
+            ``iou`` (each match's ratio weighs the product of the link IoUs
+            from t to it, :func:`pooled_ratio`).
+        min_ratios: ``match.min_ratios`` (:func:`pooled_ratio`).
 
     Returns:
         :class:`MatchResult`: (H, W) bool union of the accepted instances and one
@@ -254,7 +270,7 @@ def match_frame(
     for near, far in ((previous, earlier), (following, later)):
         frames = [near, *(far or ())]
         index, iou = linked_matches(
-            inst, [None if f is None else f.instances for f in frames], iou_threshold=iou_threshold
+            inst, [None if f is None else f.instances for f in frames], iou_threshold=iou_threshold, mutual=mutual
         )
         sides.append((frames, index, iou))
 
@@ -264,8 +280,7 @@ def match_frame(
         own = current.ratio(i)
         found, found_ratios = _nearest_matches(sides, i)
         track = _track_matches(sides, i)
-        ratios = [r for r in (own, *found_ratios, *(m.moving_ratio for m in track)) if r is not None]
-        mean = float(np.mean(ratios)) if ratios else None
+        mean = pooled_ratio(own, sides, i, weighting, min_ratios)
         decision = UNDECIDED if mean is None else MOVING if mean > moving_ratio_threshold else STATIC
         accepted[i] = decision == MOVING
         records.append(
@@ -288,6 +303,44 @@ def match_frame(
         )
     mask = inst.masks[accepted].any(axis=0) if accepted.any() else np.zeros(inst.masks.shape[1:], bool)
     return MatchResult(mask=mask, records=tuple(records))
+
+
+def pooled_ratio(
+    own: Optional[float], sides: list, i: int, weighting: str = "none", min_ratios: int = 1
+) -> Optional[float]:
+    """The mean moving ratio of instance ``i`` and its matches (those that have a ratio); None when none has one.
+
+    ``weighting: iou`` weighs the instance's own ratio 1 and each match's the
+    product of the IoUs of the links from t to it: where masks overlap little
+    from frame to frame (small or fast objects, a mover passing a parked
+    object of its class) a link is as likely another object's, and the track
+    far away counts less than the frames near t.
+
+    Args:
+        own: the instance's own ratio.
+        sides: per side, (frames outwards from t+-1, index (S, N), iou (S, N)) of :func:`linked_matches`.
+        i: the instance.
+        weighting: ``none`` or ``iou``.
+        min_ratios: ``match.min_ratios``: fewer ratios than this (the instance's
+            and its matches') give no pooled ratio (undecided).
+    """
+    if weighting not in ("none", "iou"):
+        raise ValueError(f"unknown match.weighting {weighting!r}")
+    values, weights = ([own], [1.0]) if own is not None else ([], [])
+    for frames, index, iou in sides:
+        weight = 1.0
+        for s in range(len(frames)):
+            j = int(index[s, i])
+            if j < 0:
+                break
+            weight *= float(iou[s, i]) if weighting == "iou" else 1.0
+            ratio = frames[s].ratio(j)
+            if ratio is not None:
+                values.append(ratio)
+                weights.append(weight)
+    if not values or len(values) < min_ratios:
+        return None
+    return float(np.average(values, weights=weights)) if weighting == "iou" else float(np.mean(values))
 
 
 def _nearest_matches(sides: list, i: int) -> tuple[list, list]:

@@ -161,9 +161,9 @@ class SceneParams:
         crossing_pedestrian_peak_pixels: Their largest projected size range,
             pixels at ``REFERENCE_SIZE``.
         parked_beside_movers: Small-mover case: beside each far oncoming car
-            a parked car at the left kerb (next to it in the image when it is
-            nearest), beside each crossing pedestrian a standing one next to
-            its path.
+            a parked car at the left kerb (next to it in the image when they
+            are level), beside each crossing pedestrian a standing one where
+            it came from.
     """
 
     lane_width_m: float = 3.0

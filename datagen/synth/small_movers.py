@@ -17,10 +17,11 @@ are sized in the image:
   pixels (300-600: 15-21 m away);
 * **beside** each far oncoming car a parked car at the left kerb, level with
   it (within 3 m) at some frame (side by side in the image then; or at the
-  nearest free kerb spot from there), and
-  beside each crossing pedestrian a standing one, 1-2 m
-  along the street from the path it crosses (they pass each other in the
-  image).
+  nearest free kerb spot from there), and beside each crossing pedestrian
+  a standing one where it came from, 1.2-2.5 m behind its first position
+  (side by side in the image at the start; never in its path: a walker
+  passing through a standing pedestrian, their masks swapping places, is
+  another failure mode than the issue's).
 
 Sizes are those of :func:`~datagen.synth.apparent_size.projected_pixels`
 (occlusion ignored). So that their pixels are really seen, a mover is placed
@@ -56,8 +57,9 @@ from datagen.synth.params import (
 from datagen.synth.parked import parked_car
 from datagen.synth.placement import LayoutContext, length, with_centre_z
 
-#: Attempts per object, and for the whole set, before giving up.
+#: Attempts per object, per mover with its neighbour, and for the whole set, before giving up.
 _TRIES_PER_OBJECT = 40
+_TRIES_PER_PAIR = 5
 _TRIES_PER_SET = 10
 #: Distances (metres, at the last frame) searched for the wanted size.
 _CAR_DISTANCE_M = (8.0, 250.0)
@@ -70,10 +72,10 @@ _KERB_MARGIN_M = 0.4
 _BESIDE_CAR_OFFSET_M = 3.0
 #: How far along the kerb (metres, either way) a free spot is searched from there.
 _BESIDE_CAR_SEARCH_M = 12
-#: The standing pedestrian beside a crossing one: distance along the street
-#: from its path, and lateral jitter (metres).
-_BESIDE_PEDESTRIAN_GAP_M = (1.0, 2.0)
-_BESIDE_PEDESTRIAN_JITTER_M = 0.3
+#: The standing pedestrian beside a crossing one: distance across the street
+#: behind its first position, and jitter along the street (metres).
+_BESIDE_PEDESTRIAN_GAP_M = (1.2, 2.5)
+_BESIDE_PEDESTRIAN_JITTER_M = 0.5
 #: Share of a mover's pixels hidden above which it counts as hidden at a frame,
 #: and the share it must show at the last frame (where it is sized).
 _MAX_HIDDEN_SHARE = 0.5
@@ -159,15 +161,17 @@ def parked_beside_car(ctx: LayoutContext, mover: ob.Movable) -> Optional[ob.Mova
 
 
 def standing_beside_pedestrian(ctx: LayoutContext, walker: ob.Movable) -> ob.Movable:
-    """A standing pedestrian 1-2 m along the street from the path ``walker`` crosses."""
+    """A standing pedestrian where ``walker`` came from: 1.2-2.5 m behind its first position, across the street.
+
+    Side by side with it in the image at the start, never in its path (the
+    walker walks away from it).
+    """
     rng = ctx.rng
-    frame = int(rng.integers(0, ctx.frames))
-    x, z = walker.positions([frame])[0]
-    side = 1.0 if rng.random() < 0.5 else -1.0
+    direction = 1.0 if walker.vx > 0 else -1.0
     return draw_pedestrian(
         ctx,
-        x=float(x) + rng.uniform(-_BESIDE_PEDESTRIAN_JITTER_M, _BESIDE_PEDESTRIAN_JITTER_M),
-        z=float(z) + side * rng.uniform(*_BESIDE_PEDESTRIAN_GAP_M),
+        x=walker.x0 - direction * rng.uniform(*_BESIDE_PEDESTRIAN_GAP_M),
+        z=walker.z0 + rng.uniform(-_BESIDE_PEDESTRIAN_JITTER_M, _BESIDE_PEDESTRIAN_JITTER_M),
         vx=0.0,
         vz=0.0,
         yaw=rng.uniform(-math.pi, math.pi),
@@ -211,6 +215,30 @@ def _place_one(
     return None
 
 
+def _place_pair(
+    ctx: LayoutContext,
+    make_mover: Callable[[LayoutContext], ob.Movable],
+    make_neighbour: Callable[[LayoutContext, ob.Movable], Optional[ob.Movable]],
+    visible: bool,
+) -> bool:
+    """Place one small mover and (``parked_beside_movers``) its neighbour; redraw both if the neighbour does not fit."""
+    for _ in range(_TRIES_PER_PAIR):
+        mark = ctx.placer.mark()
+        mover = _place_one(
+            ctx, lambda: make_mover(ctx), (lambda obj: ImageTrack(obj, ctx.frames, ctx.camera)) if visible else None
+        )
+        if mover is None:
+            return False
+        track = ImageTrack(mover, ctx.frames, ctx.camera)
+        beside = (lambda _: track) if visible else None
+        if not ctx.params.parked_beside_movers or _place_one(ctx, lambda: make_neighbour(ctx, mover), beside):
+            if visible:
+                _keep_in_view(ctx, track)
+            return True
+        ctx.placer.undo(mark)
+    return False
+
+
 def _place_set(ctx: LayoutContext, visible: bool) -> bool:
     """One try at every small mover (and its neighbour); False when one did not fit.
 
@@ -219,19 +247,11 @@ def _place_set(ctx: LayoutContext, visible: bool) -> bool:
     params = ctx.params
     cases = [(params.far_oncoming_cars, far_oncoming_car, parked_beside_car)]
     cases.append((params.crossing_pedestrians, crossing_pedestrian, standing_beside_pedestrian))
-    for count, make_mover, make_neighbour in cases:
-        for _ in range(count):
-            own = (lambda obj: ImageTrack(obj, ctx.frames, ctx.camera)) if visible else None
-            mover = _place_one(ctx, lambda: make_mover(ctx), own)
-            if mover is None:
-                return False
-            track = ImageTrack(mover, ctx.frames, ctx.camera)
-            beside = (lambda _: track) if visible else None
-            if params.parked_beside_movers and _place_one(ctx, lambda: make_neighbour(ctx, mover), beside) is None:
-                return False
-            if visible:
-                _keep_in_view(ctx, track)
-    return True
+    return all(
+        _place_pair(ctx, make_mover, make_neighbour, visible)
+        for count, make_mover, make_neighbour in cases
+        for _ in range(count)
+    )
 
 
 def place_small_movers(ctx: LayoutContext) -> None:

@@ -97,7 +97,8 @@ def test_parked_objects_beside_the_movers(scenes, seed, frames):
     order = [o for o in scene.objects if set(o.roles) & {"crossing_pedestrian", "parked_beside_mover"}]
     for walker, ped in zip(order[1::2], order[2::2]):  # each walker, then the one standing beside it
         assert "crossing_pedestrian" in walker.roles and ped in peds
-        assert 0.9 <= abs(ped.z0 - walker.z0) <= 2.1  # 1-2 m along the street from its path
+        behind = (walker.x0 - ped.x0) * np.sign(walker.vx)  # where it came from, never in its path
+        assert 1.2 <= behind <= 2.5 and abs(ped.z0 - walker.z0) <= 0.5
 
 
 @pytest.mark.parametrize("seed", [0, 1])
