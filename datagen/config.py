@@ -324,6 +324,18 @@ class MovingConfig:
     far_min_width: float = setting(
         4.0, "far evidence: median row width (pixels, mask eroded by 1) an instance needs to be swept", ge=0
     )
+    residual_max_pixels: int = setting(
+        0,
+        "static residual: instances smaller than this (pixels) that far evidence does not decide are moving when "
+        "their depth test holds and their static residual exceeds residual_threshold (0 = off, paper)",
+        ge=0,
+    )
+    residual_threshold: float = setting(
+        1.1,
+        "static residual: moving above this mean temporal cost (t-k .. t+k) at the instance's stereo depth over "
+        "the least cost of its temporal sweep",
+        gt=1,
+    )
 
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""
@@ -331,6 +343,8 @@ class MovingConfig:
             return [("silhouette", "needs pooling: instance (it is a criterion on whole instances)")]
         if self.far_frames and self.pooling != "instance":
             return [("far_frames", "needs pooling: instance (it decides whole instances)")]
+        if self.residual_max_pixels and not self.far_frames:
+            return [("residual_max_pixels", "needs far_frames (it uses far evidence's sweeps and frames)")]
         return []
 
 
@@ -345,6 +359,10 @@ class MatchConfig:
         "pool the decision over the instance's track of linked matches to t-k .. t+k (1: t-1, t+1 only, paper)",
         ge=1,
         le=16,
+    )
+    mutual: bool = setting(
+        False,
+        "a match must be mutual: the instance is also its match's best same-class instance (paper: best only)",
     )
 
 

@@ -419,6 +419,7 @@ def decide_keyframe(
         after,
         iou_threshold=match.iou_threshold,
         moving_ratio_threshold=match.moving_ratio_threshold,
+        mutual=match.mutual,
         **track,
     )
     return FrameDecision(result, previous if before is not None else None, following if after is not None else None)

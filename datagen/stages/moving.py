@@ -30,7 +30,11 @@ one step (off by default), in this order:
    (:mod:`datagen.stages.silhouette`);
 7. ``moving.far_frames``: instances whose motion to t-1 / t+1 is too small
    for all this are decided by per-instance depth sweeps over t-k .. t+k
-   instead (:mod:`datagen.stages.moving_far`).
+   instead (:mod:`datagen.stages.moving_far`);
+8. ``moving.residual_max_pixels``: smaller instances that far evidence does
+   not decide are moving when their depth test holds and the static scene
+   explains their pixels in t-k .. t+k worse than the best depth does
+   (:mod:`datagen.stages.moving_residual`).
 
 The stage is a pure function of images, poses, depths and a perceptual error
 (:class:`~datagen.stages.perceptual.PerceptualBackend`).
@@ -49,6 +53,7 @@ from datagen.stages.moving_depth_criterion import DepthCriterion, depth_criterio
 from datagen.stages.moving_errors import stereo_error, temporal_error, texture_gate
 from datagen.stages.moving_far import FarViews, far_decisions, far_evidence
 from datagen.stages.moving_occlusion import occlusion_masks, occlusion_validity
+from datagen.stages.moving_residual import residual_decisions, small_instances, static_residuals
 from datagen.stages.moving_votes import combine_votes, pool_instances
 from datagen.stages.perceptual import PerceptualBackend
 from datagen.stages.silhouette import silhouette_criterion
@@ -109,6 +114,21 @@ def moving_evidence(
     if moving.far_frames:
         decided = _far_decided(views, far, instances, moving, inverse_depth_range)
         is_moving, evidence = far_decisions(is_moving, evidence, instances, decided)
+        if moving.residual_max_pixels:
+            small = small_instances(instances, decided, moving.residual_max_pixels)
+            residuals = _residuals(views, far, instances, decided, small, moving, inverse_depth_range)
+            is_moving, evidence = residual_decisions(
+                is_moving,
+                evidence,
+                instances,
+                small,
+                residuals,
+                c.test.value,
+                c.ok3,
+                depth_threshold=c.test.threshold,
+                residual_threshold=moving.residual_threshold,
+                min_pixels=moving.pool_min_pixels,
+            )
     return MovingEvidence(
         stereo_error=c.e1.astype(np.float32),
         stereo_valid=c.ok1,
@@ -183,4 +203,20 @@ def _far_decided(
         max_pixels=moving.far_max_pixels,
         min_width=moving.far_min_width,
         threshold=moving.far_ratio_threshold,
+    )
+
+
+def _residuals(views, far, instances, decided, small, moving: MovingConfig, inverse_depth_range):
+    """The static residuals of the ``small`` instances (``moving.residual_max_pixels``), with far evidence's sweeps."""
+    return static_residuals(
+        views,
+        far if far is not None else FarViews(),
+        instances,
+        decided.stereo,
+        small,
+        inverse_depth_range=inverse_depth_range,
+        steps=moving.far_steps,
+        min_pixels=moving.far_min_pixels,
+        max_pixels=moving.far_max_pixels,
+        min_width=moving.far_min_width,
     )

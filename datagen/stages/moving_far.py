@@ -268,6 +268,32 @@ def row_width(mask: np.ndarray) -> float:
     return float(np.median(widths)) if len(widths) else 0.0
 
 
+def instance_pixels(masks: np.ndarray, min_pixels: int, max_pixels: int, min_width: float) -> dict:
+    """The pixels a sweep uses per instance: ``{i: (xs, ys)}`` of each mask eroded by ``EROSION``.
+
+    Instances with fewer than ``min_pixels`` eroded pixels or a median row
+    width below ``min_width`` are left out; larger ones give an even subset of
+    ``max_pixels`` (the sweep's cost is per pixel).
+
+    Args:
+        masks: (N, H, W) bool instance masks.
+        min_pixels: eroded pixels an instance needs.
+        max_pixels: pixels kept at most.
+        min_width: median row width (pixels) of the eroded mask an instance needs.
+    """
+    inner = eroded_masks(masks, EROSION)
+    pixels = {}
+    for i in range(len(masks)):
+        ys, xs = np.nonzero(inner[i])
+        if len(xs) < min_pixels or row_width(inner[i]) < min_width:
+            continue
+        if len(xs) > max_pixels:
+            keep = np.linspace(0, len(xs) - 1, max_pixels).round().astype(np.int64)
+            ys, xs = ys[keep], xs[keep]
+        pixels[i] = (xs, ys)
+    return pixels
+
+
 def static_flow(xs, ys, inverse_depth: float, intrinsics: np.ndarray, transform: np.ndarray) -> float:
     """Median image motion (pixels) of keyframe pixels at one inverse depth under a camera transform."""
     k = np.asarray(intrinsics, np.float64)[:3, :3]
@@ -344,16 +370,7 @@ def _far_evidence(views, far, instances, sweep_args, min_flow, min_pixels, max_p
         near_t = [relative(p, views.pose) for p in views.frame_poses]
         frames = sampled_frames([*views.frames, *far.frames])
         frame_t = np.stack(near_t + [relative(p, views.pose) for p in far.poses])
-        inner = eroded_masks(instances.masks, EROSION)
-        pixels = {}
-        for i in range(n):
-            ys, xs = np.nonzero(inner[i])
-            if len(xs) < min_pixels or row_width(inner[i]) < min_width:
-                continue
-            if len(xs) > max_pixels:  # an even subset: the sweep's cost is per pixel
-                keep = np.linspace(0, len(xs) - 1, max_pixels).round().astype(np.int64)
-                ys, xs = ys[keep], xs[keep]
-            pixels[i] = (xs, ys)
+        pixels = instance_pixels(instances.masks, min_pixels, max_pixels, min_width)
         swept = list(pixels)
         stereo = batched_sweep(key, stereo_img, stereo_t, pixels, swept, views.intrinsics, sweep_args, False)
         for i, value in zip(swept, stereo):
