@@ -15,7 +15,15 @@ the seeds passing, the worst margin and the pooled figures.
 off (:data:`TODAY`, today's behaviour) and prints that table too, with
 whether each seed's figures at the largest size limit are not below it (the
 issue's second condition). ``--before KEY=VALUE`` gives that baseline by
-hand instead.
+hand instead, ``--before-config FILE`` another config file (issue 26: the
+classical.yaml of main before it, ``git show main:configs/classical.yaml``).
+
+Issue 26: ``--scenario small-movers`` renders ``datagen synth --scenario
+small-movers`` sequences (far oncoming cars, crossing pedestrians, parked
+objects beside them) and takes that scenario's suites (``movers-tuning``,
+``movers-test``); ``--frames 16,24`` runs every length. Each row also gives
+the undecided instance-frames (of at least the first size limit: how many,
+of how many, and how many the ground truth calls moving; docs/evaluation.md).
 
 Stage results are cached per seed under ``--work`` (the stage cache keys them
 by the config that affects them), so a sweep over moving or match keys
@@ -26,9 +34,10 @@ recomputes only those stages: the depth of a seed is computed once.
 of them (motion, hard case, size) and the match stage's record (moving
 ratio, evidence pixels, matches): where to look first.
 
-    python benchmarks/mask_rule.py [--config configs/classical.yaml] [--today]
+    python benchmarks/mask_rule.py [--config configs/classical.yaml] [--today] [--before-config FILE]
         [--suite tuning|test|both] [--seeds 0-7,10] [--set moving.temporal_reduction=mean ...]
-        [--frames 24] [--size 256x512] [--min-pixels 20,256] [--data DIR] [--work DIR] [--json FILE] [--explain]
+        [--frames 24 | 16,24] [--scenario default|small-movers] [--size 256x512] [--min-pixels 20,256]
+        [--data DIR] [--work DIR] [--json FILE] [--explain]
 
 NOTE: the seeds a rule was tuned on say little about other scenes; keep
 some seeds out of every decision and report them separately (docs/mask-rule.md).
@@ -57,13 +66,18 @@ BAR = {"iou": 0.9, "instance_recall": 0.85, "parked_rejection": 0.95}  # issue 1
 SUITES = {
     "tuning": (0, 1, 2, 3, 4, 5, 6, 7, 10, 13, 14),  # every decision of docs/mask-rule.md was taken on these
     "test": (30, 31, 32),  # never used for a decision
+    # Issue 26 (--scenario small-movers, 16 and 24 frames): its options were chosen on these ...
+    "movers-tuning": (50, 51, 52, 53, 54, 55, 56, 57),
+    "movers-test": (40, 41, 42, 43, 44, 45),  # ... and these were run once, after the choice
 }
+SCENARIO_SUITES = {"default": ("tuning", "test"), "small-movers": ("movers-tuning", "movers-test")}
 # configs/classical.yaml with issue 13's options off: its behaviour before them (``--today``). The shipped
 # moving.pool_min_instance_pixels 100 with min_evidence_pixels 1 is today's min_evidence_pixels 100 under
 # instance pooling (the same tables on every tuning seed, docs/mask-rule.md).
 TODAY = ("moving.far_frames=0", "match.track_frames=1")
 PIXEL_COLUMNS = ("iou", "precision", "recall")
 INSTANCE_COLUMNS = ("instance_recall", "parked_rejection")
+UNDECIDED_COLUMNS = ("instances", "undecided", "undecided_moving")  # counts (datagen evaluate), first size limit
 
 
 def dataset(data: Path, seed: int, frames: int, size: tuple[int, int], scenario: str = "default") -> Path:
@@ -173,23 +187,26 @@ def not_below(row: dict, before: dict, limit: int) -> bool:
     )
 
 
-def run_suite(args, seeds, overrides: list[str], label: str) -> dict:
+def run_suite(args, seeds, frames: int, config: Path, overrides: list[str], label: str) -> dict:
     """Build and evaluate every seed; print the table; return the rows and pooled figures."""
     from datagen.masks.evaluation import Counts, evaluate_masks
 
     limits = args.min_pixels
     columns = [*PIXEL_COLUMNS, *(f"{k}@{m}" for m in limits for k in INSTANCE_COLUMNS)]
-    print(f"\n{label}: config {args.config} {' '.join(overrides)}")
-    print(f"{args.frames} frames at {args.size[0]}x{args.size[1]}; pass = issue 13's bar at >= {limits[0]} px")
-    common.print_markdown_head(["seed", *columns, "pass"])
+    print(f"\n{label}: config {config} {' '.join(overrides)}")
+    print(
+        f"{frames} frames at {args.size[0]}x{args.size[1]}, scenario {args.scenario}; pass = the bar at >= "
+        f"{limits[0]} px; undecided: instance-frames >= {limits[0]} px left undecided (of all, GT moving)"
+    )
+    common.print_markdown_head(["seed", *columns, "undecided", "pass"])
     pooled = {m: Counts() for m in limits}
     rows, notes = {}, []
     for seed in seeds:
-        root = dataset(args.data, seed, args.frames, args.size, args.scenario)
-        work = args.work / _case(args.frames, args.size, args.scenario) / f"seed{seed}"
+        root = dataset(args.data, seed, frames, args.size, args.scenario)
+        work = args.work / _case(frames, args.size, args.scenario) / f"seed{seed}"
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "masks"
-            build(root, out, work, args.config, overrides, args.size)
+            build(root, out, work, config, overrides, args.size)
             row = {}
             for m in limits:
                 result = evaluate_masks(out, root, [SEQUENCE], min_pixels=m)
@@ -197,11 +214,13 @@ def run_suite(args, seeds, overrides: list[str], label: str) -> dict:
                 f = result.overall.figures()
                 row.update({k: f[k] for k in PIXEL_COLUMNS})
                 row.update({f"{k}@{m}": f[k] for k in INSTANCE_COLUMNS})
+                row.update({f"{k}@{m}": getattr(result.overall, k) for k in UNDECIDED_COLUMNS})
             if args.explain:
                 notes += [f"seed {seed}:", *explain(root, out, limits[0])]
         rows[seed] = row
         ok = "yes" if passes(row, limits[0]) else "no"
-        print(f"| {seed} | " + " | ".join(_num(row[c]) for c in columns) + f" | {ok} |", flush=True)
+        cells = " | ".join(_num(row[c]) for c in columns)
+        print(f"| {seed} | {cells} | {_undecided(row, limits[0])} | {ok} |", flush=True)
     worst = min(margin(r, limits[0]) for r in rows.values())
     print(f"passing {sum(passes(r, limits[0]) for r in rows.values())} of {len(rows)}; worst margin {worst:+.3f}")
     total = {}
@@ -209,21 +228,32 @@ def run_suite(args, seeds, overrides: list[str], label: str) -> dict:
         f = pooled[m].figures()
         total.update({k: f[k] for k in PIXEL_COLUMNS})
         total.update({f"{k}@{m}": f[k] for k in INSTANCE_COLUMNS})
-    print("pooled: " + ", ".join(f"{c} {_num(total[c])}" for c in columns))
+        total.update({f"{k}@{m}": getattr(pooled[m], k) for k in UNDECIDED_COLUMNS})
+    print(
+        "pooled: " + ", ".join(f"{c} {_num(total[c])}" for c in columns) + f", undecided {_undecided(total, limits[0])}"
+    )
     if notes:
         print("\n".join(notes))
-    return {"overrides": overrides, "seeds": rows, "pooled": total}
+    return {"frames": frames, "config": str(config), "overrides": overrides, "seeds": rows, "pooled": total}
+
+
+def _undecided(row: dict, limit: int) -> str:
+    """``undecided/instances (GT moving)`` of a row at ``limit`` pixels."""
+    return f"{row[f'undecided@{limit}']}/{row[f'instances@{limit}']} ({row[f'undecided_moving@{limit}']} moving)"
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=CONFIG)
-    p.add_argument("--suite", choices=("tuning", "test", "both"), default="both")
+    p.add_argument("--suite", choices=("tuning", "test", "both"), default="both", help="of the scenario's suites")
     p.add_argument("--seeds", type=common.parse_seeds, default=None, help="instead of --suite, e.g. 0-7,10,13,14")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--today", action="store_true", help="also run with issue 13's keys at their defaults")
     p.add_argument("--before", action="append", default=[], metavar="KEY=VALUE", help="the baseline's overrides")
-    p.add_argument("--frames", type=int, default=FRAMES)
+    p.add_argument(
+        "--before-config", type=Path, default=None, help="the baseline's config file (e.g. main's classical.yaml)"
+    )
+    p.add_argument("--frames", type=common.parse_seeds, default=[FRAMES], help="sequence lengths, e.g. 16,24")
     p.add_argument("--scenario", default="default", help="datagen synth's scenario (default, small-movers)")
     p.add_argument("--size", type=common.parse_size, default=SIZE)
     p.add_argument("--data", type=Path, default=Path(tempfile.gettempdir()) / "mask-rule-data")
@@ -233,21 +263,27 @@ def main() -> int:
     p.add_argument("--explain", action="store_true", help="list the wrong instance-frames (first size limit)")
     args = p.parse_args()
 
+    tuning, test = SCENARIO_SUITES.get(args.scenario, SCENARIO_SUITES["default"])
     if args.seeds:
         suites = {"seeds": args.seeds}
     else:
-        suites = SUITES if args.suite == "both" else {args.suite: SUITES[args.suite]}
+        names = {"tuning": (tuning,), "test": (test,), "both": (tuning, test)}[args.suite]
+        suites = {name: SUITES[name] for name in names}
     before = args.before or (list(TODAY) if args.today else [])
-    report: dict = {"config": str(args.config), "frames": args.frames, "size": list(args.size), "suites": {}}
-    for name, seeds in suites.items():
-        entry = {"after": run_suite(args, seeds, args.overrides, f"{name} seeds")}
-        if before:
-            entry["before"] = run_suite(args, seeds, [*args.overrides, *before], f"{name} seeds, before")
-            limit = args.min_pixels[-1]
-            before_rows = entry["before"]["seeds"]
-            worse = [s for s, row in entry["after"]["seeds"].items() if not not_below(row, before_rows[s], limit)]
-            print(f"{name} seeds: figures at >= {limit} px below the baseline's on seeds {worse or 'none'}")
-        report["suites"][name] = entry
+    baseline = before or args.before_config is not None
+    report: dict = {"config": str(args.config), "scenario": args.scenario, "size": list(args.size), "suites": {}}
+    for frames in args.frames:
+        for name, seeds in suites.items():
+            label = f"{name} seeds, {frames} frames"
+            entry = {"after": run_suite(args, seeds, frames, args.config, args.overrides, label)}
+            if baseline:
+                config = args.before_config or args.config
+                entry["before"] = run_suite(args, seeds, frames, config, [*args.overrides, *before], f"{label}, before")
+                limit = args.min_pixels[-1]
+                before_rows = entry["before"]["seeds"]
+                worse = [s for s, row in entry["after"]["seeds"].items() if not not_below(row, before_rows[s], limit)]
+                print(f"{label}: figures at >= {limit} px below the baseline's on seeds {worse or 'none'}")
+            report["suites"][f"{name}@{frames}"] = entry
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
     return 0
