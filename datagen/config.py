@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
 from base import image_size_problem, load_config, section, setting
+from datagen.out.names import AUX_DIR, IGNORE_DIR
 from datagen.tum_config import TumMonoConfig, TumRgbdConfig
 from monorec import CostVolumeConfig, RuntimeConfig
 
@@ -331,6 +332,18 @@ class MovingConfig:
     far_min_width: float = setting(
         4.0, "far evidence: median row width (pixels, mask eroded by 1) an instance needs to be swept", ge=0
     )
+    residual_max_pixels: int = setting(
+        0,
+        "static residual: instances smaller than this (pixels) that far evidence does not decide are moving when "
+        "their depth test holds and their static residual exceeds residual_threshold (0 = off, paper)",
+        ge=0,
+    )
+    residual_threshold: float = setting(
+        1.1,
+        "static residual: moving above this mean temporal cost (t-k .. t+k) at the instance's stereo depth over "
+        "the least cost of its temporal sweep",
+        gt=1,
+    )
 
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""
@@ -338,6 +351,8 @@ class MovingConfig:
             return [("silhouette", "needs pooling: instance (it is a criterion on whole instances)")]
         if self.far_frames and self.pooling != "instance":
             return [("far_frames", "needs pooling: instance (it decides whole instances)")]
+        if self.residual_max_pixels and not self.far_frames:
+            return [("residual_max_pixels", "needs far_frames (it uses far evidence's sweeps and frames)")]
         return []
 
 
@@ -353,15 +368,19 @@ class MatchConfig:
         ge=1,
         le=16,
     )
+    mutual: bool = setting(
+        False,
+        "a match must be mutual: the instance is also its match's best same-class instance (paper: best only)",
+    )
 
 
 @dataclass(frozen=True)
 class ExportConfig:
     """What the mask export writes besides the masks."""
 
-    previews: bool = setting(True, "write aux/<frame>.png previews")
+    previews: bool = setting(True, f"write {AUX_DIR}/<frame>.png previews")
     ignore_mask: bool = setting(
-        False, "also write mvobj_ignore/<frame>.npy: the pixels of undecided instances (not in the mask)"
+        False, f"also write {IGNORE_DIR}/<frame>.npy: the pixels of undecided instances (not in the mask)"
     )
 
 

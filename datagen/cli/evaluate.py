@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base import CommandError, write_bytes_atomic
+from base import CommandError
 from datagen.cli.common import SequenceNames
 from datagen.masks.evaluation import GroundTruthError, evaluate_masks, format_table
-from datagen.masks.outputs import canonical_json
+from datagen.out.evaluation_file import write_evaluation
 from datagen.readers.sequence_sets import describe_sequence_sets
 
 
@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "evaluate",
         help="evaluate masks against ground truth",
         description="Pixel precision, recall and IoU (pooled over frames), moving-instance recall (>= 50% of an "
-        "instance-frame covered) and parked rejection (>= 90% not covered), per sequence and overall, against "
+        "instance-frame covered) and parked rejection (>= 90% not covered), per sequence and overall, and the "
+        "instance-frames the run left undecided with how many of them the ground truth calls moving, against "
         "ground truth in the layout `datagen synth` writes (docs/evaluation.md).",
     )
     p.add_argument("--pred", type=Path, required=True, help="output folder of datagen build-masks")
@@ -57,6 +58,6 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     print(format_table(result))
     if args.json is not None:
-        write_bytes_atomic(args.json, canonical_json(result.to_json()).encode())
+        write_evaluation(args.json, result.to_json())
         print(f"figures written to {args.json}")
     return 0

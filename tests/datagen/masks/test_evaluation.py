@@ -7,8 +7,8 @@ import pytest
 import torch
 from PIL import Image
 
-from datagen.masks import outputs
 from datagen.masks.evaluation import Counts, GroundTruthError, evaluate_masks, format_table, frame_counts
+from datagen.out import aux_files, mask_files, names
 from monorec.metrics import mask_metrics
 
 H, W = 8, 10
@@ -80,8 +80,8 @@ def test_evaluate_a_prediction_folder(tmp_path):
     write_gt(tmp_path / "gt", frames=(0, 1, 2))
     pred = tmp_path / "pred"
     lab = labels()
-    outputs.write_mask(pred, "00", 0, lab == MOVING)
-    outputs.write_mask(pred, "00", 1, np.zeros((H, W), bool))
+    mask_files.write_mask(pred, "00", 0, lab == MOVING)
+    mask_files.write_mask(pred, "00", 1, np.zeros((H, W), bool))
     result = evaluate_masks(pred, tmp_path / "gt")
     c = result.sequences["00"]
     assert c.frames == 2 and result.missing["00"] == [2]
@@ -96,7 +96,7 @@ def test_evaluate_a_prediction_folder(tmp_path):
 def test_gt_at_another_resolution_is_resized_like_the_readers(tmp_path):
     write_gt(tmp_path / "gt", scale=2)  # GT at 16 x 20, prediction at 8 x 10
     pred = tmp_path / "pred"
-    outputs.write_mask(pred, "00", 0, labels() == MOVING)
+    mask_files.write_mask(pred, "00", 0, labels() == MOVING)
     c = evaluate_masks(pred, tmp_path / "gt").sequences["00"]
     assert c.figures()["iou"] == 1.0 and (c.moving, c.moving_found, c.parked_rejected) == (1, 1, 1)
 
@@ -104,7 +104,7 @@ def test_gt_at_another_resolution_is_resized_like_the_readers(tmp_path):
 @pytest.mark.parametrize("fmt, version", [("other", 1), ("monorec-datagen-gt", 99)])
 def test_unknown_gt_format_is_refused(tmp_path, fmt, version):
     write_gt(tmp_path / "gt", fmt=fmt, version=version)
-    outputs.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
+    mask_files.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
     with pytest.raises(GroundTruthError, match="expected format"):
         evaluate_masks(tmp_path / "pred", tmp_path / "gt")
 
@@ -113,3 +113,72 @@ def test_missing_prediction_is_an_error(tmp_path):
     write_gt(tmp_path / "gt")
     with pytest.raises(GroundTruthError, match="no predicted masks"):
         evaluate_masks(tmp_path / "nothing", tmp_path / "gt")
+
+
+def record(value, pixels, decision):
+    return {"id": value, "pixels": pixels, "decision": decision}
+
+
+def test_undecided_instance_frames_are_counted_by_their_ground_truth_state():
+    lab = labels()
+    decisions = [record(MOVING, 16, "undecided"), record(PARKED, 12, "undecided"), record(7, 30, "undecided")]
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, decisions=decisions)
+    assert (c.decision_frames, c.instances, c.undecided) == (1, 3, 3)
+    assert (c.undecided_moving, c.undecided_parked) == (1, 1)  # id 7 is no GT instance of the frame
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, min_pixels=13, decisions=decisions)
+    assert (c.instances, c.undecided, c.undecided_moving, c.undecided_parked) == (2, 2, 1, 0)
+    assert (c.instances_all, c.undecided_all, c.undecided_moving_all, c.undecided_parked_all) == (3, 3, 1, 1)
+    assert c.figures()["undecided_share"] == 1.0
+
+
+def test_a_record_of_another_instance_source_is_no_gt_instance():
+    lab = labels()
+    decided = [record(MOVING, 16, "moving"), record(PARKED, 12, "static")]
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, decisions=decided)
+    assert (c.instances, c.undecided, c.figures()["undecided_share"]) == (2, 0, 0.0)
+    other = [record(MOVING, 15, "undecided")]  # the GT instance's value, another mask (pixel counts differ)
+    c = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES, decisions=other)
+    assert (c.undecided, c.undecided_moving, c.undecided_parked) == (1, 0, 0)
+    none = frame_counts(np.zeros((H, W), bool), lab == MOVING, lab, STATES)
+    assert (none.decision_frames, none.instances) == (0, 0) and none.figures()["undecided_share"] is None
+
+
+def write_aux(pred, frame, records):
+    doc = {"schema_version": aux_files.AUX_SCHEMA_VERSION, "frame_id": frame, "instances": records}
+    path = names.aux_json_path(pred, "00", frame)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc))
+
+
+def test_evaluate_counts_the_undecided_of_the_aux_records(tmp_path):
+    write_gt(tmp_path / "gt", frames=(0, 1, 2))
+    pred = tmp_path / "pred"
+    for f in (0, 1, 2):
+        mask_files.write_mask(pred, "00", f, np.zeros((H, W), bool))
+    write_aux(pred, 0, [record(MOVING, 16, "undecided"), record(PARKED, 12, "static")])
+    write_aux(pred, 1, [record(MOVING, 16, "undecided"), record(PARKED, 12, "undecided")])
+    result = evaluate_masks(pred, tmp_path / "gt")  # frame 2 has no decisions
+    c = result.overall
+    assert (c.frames, c.decision_frames, c.instances, c.undecided) == (3, 2, 4, 3)
+    assert (c.undecided_moving, c.undecided_parked) == (2, 1)
+    doc = result.to_json()
+    assert doc["overall"]["counts"]["undecided_moving"] == 2 and doc["overall"]["figures"]["undecided_share"] == 0.75
+    table = format_table(result)
+    assert "undecided instance-frames: 3 of 4 (75%), GT moving 2, parked 1, no GT instance 0" in table
+    assert "(2 of 3 frames have decisions)" in table
+
+
+def test_unreadable_decisions_are_an_error(tmp_path):
+    write_gt(tmp_path / "gt")
+    pred = tmp_path / "pred"
+    mask_files.write_mask(pred, "00", 0, np.zeros((H, W), bool))
+    write_aux(pred, 0, [{"id": MOVING}])
+    with pytest.raises(GroundTruthError, match="unreadable decisions"):
+        evaluate_masks(pred, tmp_path / "gt")
+
+
+def test_no_decisions_in_the_prediction_is_said(tmp_path):
+    write_gt(tmp_path / "gt")
+    mask_files.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
+    result = evaluate_masks(tmp_path / "pred", tmp_path / "gt")
+    assert "no per-instance decisions" in format_table(result)

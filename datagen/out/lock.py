@@ -6,27 +6,21 @@ build-masks``, and the commands that add files beside the masks) holds
 cache, so two commands with different ``workflow.work_dir`` cannot share
 one OUT either. It is the engine's folder lock (:func:`workflows.locks.folder_lock`, a ``flock``):
 the kernel drops it when its process dies, so a killed command never blocks
-the next one, and the file says who holds it.
+the next one, and the file says who holds it. Its name is the engine's;
+:func:`datagen.out.names.lock_path` says where it is.
 """
 
 from __future__ import annotations
 
 import contextlib
 from pathlib import Path
-from typing import Iterator, Union
+from typing import Iterator
 
 from workflows import WorkDirBusy, folder_lock
-
-OUT_LOCK_NAME = ".lock"
 
 
 class OutputFolderBusy(WorkDirBusy):
     """Another command holds the output folder's lock (a ``WorkflowError``: exit code 2 in the CLI)."""
-
-
-def out_lock_path(out: Union[str, Path]) -> Path:
-    """``OUT/.lock``."""
-    return Path(out) / OUT_LOCK_NAME
 
 
 @contextlib.contextmanager
