@@ -28,7 +28,7 @@ FRAMES = 12  # enough work that the run is still going when the test acts
 STARTUP_S = 180  # a loaded 2-core machine: the cluster's workers import torch
 GONE_S = 10
 REFUSED_TIMEOUT_S = 5
-ADDRESS = re.compile(r"LocalCluster: 2 worker processes x 1 thread at (tls://127\.0\.0\.1:\d+)")
+ADDRESS = re.compile(r"LocalCluster: 2 worker processes x 1 thread at ((?:tls|tcp)://127\.0\.0\.1:\d+)")
 
 pytestmark = pytest.mark.skipif(not proc_tree.available(), reason="needs Linux's /proc")
 
