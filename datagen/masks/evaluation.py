@@ -50,7 +50,7 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 from PIL import Image
 
-from datagen.out import mask_files, names
+from datagen.out import aux_files, mask_files, names
 from datagen.readers.crop_resize import compute_crop_box, crop_resize_labels
 from monorec import mask_figures
 
@@ -267,10 +267,10 @@ def read_decisions(pred_root: Path, sequence: str, frame_id: int) -> Optional[li
     Raises:
         GroundTruthError: the file exists but is not an aux record (or a record lacks ``id``, ``pixels``, ``decision``).
     """
-    if not outputs.aux_json_path(pred_root, sequence, frame_id).is_file():
+    if not names.aux_json_path(pred_root, sequence, frame_id).is_file():
         return None
     try:
-        records = outputs.read_aux(pred_root, sequence, frame_id)["instances"]
+        records = aux_files.read_aux(pred_root, sequence, frame_id)["instances"]
         return [{"id": int(r["id"]), "pixels": int(r["pixels"]), "decision": str(r["decision"])} for r in records]
     except (ValueError, KeyError, TypeError) as exc:
         raise GroundTruthError(f"sequence {sequence} frame {frame_id}: unreadable decisions: {exc}") from None

@@ -8,7 +8,7 @@ import torch
 from PIL import Image
 
 from datagen.masks.evaluation import Counts, GroundTruthError, evaluate_masks, format_table, frame_counts
-from datagen.out import mask_files
+from datagen.out import aux_files, mask_files, names
 from monorec.metrics import mask_metrics
 
 H, W = 8, 10
@@ -144,8 +144,8 @@ def test_a_record_of_another_instance_source_is_no_gt_instance():
 
 
 def write_aux(pred, frame, records):
-    doc = {"schema_version": outputs.AUX_SCHEMA_VERSION, "frame_id": frame, "instances": records}
-    path = outputs.aux_json_path(pred, "00", frame)
+    doc = {"schema_version": aux_files.AUX_SCHEMA_VERSION, "frame_id": frame, "instances": records}
+    path = names.aux_json_path(pred, "00", frame)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc))
 
@@ -154,7 +154,7 @@ def test_evaluate_counts_the_undecided_of_the_aux_records(tmp_path):
     write_gt(tmp_path / "gt", frames=(0, 1, 2))
     pred = tmp_path / "pred"
     for f in (0, 1, 2):
-        outputs.write_mask(pred, "00", f, np.zeros((H, W), bool))
+        mask_files.write_mask(pred, "00", f, np.zeros((H, W), bool))
     write_aux(pred, 0, [record(MOVING, 16, "undecided"), record(PARKED, 12, "static")])
     write_aux(pred, 1, [record(MOVING, 16, "undecided"), record(PARKED, 12, "undecided")])
     result = evaluate_masks(pred, tmp_path / "gt")  # frame 2 has no decisions
@@ -171,7 +171,7 @@ def test_evaluate_counts_the_undecided_of_the_aux_records(tmp_path):
 def test_unreadable_decisions_are_an_error(tmp_path):
     write_gt(tmp_path / "gt")
     pred = tmp_path / "pred"
-    outputs.write_mask(pred, "00", 0, np.zeros((H, W), bool))
+    mask_files.write_mask(pred, "00", 0, np.zeros((H, W), bool))
     write_aux(pred, 0, [{"id": MOVING}])
     with pytest.raises(GroundTruthError, match="unreadable decisions"):
         evaluate_masks(pred, tmp_path / "gt")
@@ -179,6 +179,6 @@ def test_unreadable_decisions_are_an_error(tmp_path):
 
 def test_no_decisions_in_the_prediction_is_said(tmp_path):
     write_gt(tmp_path / "gt")
-    outputs.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
+    mask_files.write_mask(tmp_path / "pred", "00", 0, np.zeros((H, W), bool))
     result = evaluate_masks(tmp_path / "pred", tmp_path / "gt")
     assert "no per-instance decisions" in format_table(result)
