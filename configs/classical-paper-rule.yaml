@@ -41,7 +41,10 @@ moving:
   far_min_pixels: 10             # unused
   far_max_pixels: 128            # unused
   far_min_width: 4.0             # unused
+  residual_max_pixels: 0         # no static residual
+  residual_threshold: 1.1        # unused
 match:
   iou_threshold: 0.25            # matches in t-1 / t+1: same class, IoU >= 0.25
   moving_ratio_threshold: 0.4    # accepted when > 40 percent moving pixels on average
   track_frames: 1                # itself and its matches in t-1, t+1
+  mutual: false                  # the best match, mutual or not

@@ -48,11 +48,14 @@ PAPER = {
         "far_min_pixels": UNUSED,
         "far_max_pixels": UNUSED,
         "far_min_width": UNUSED,
+        "residual_max_pixels": 0,  # no static residual
+        "residual_threshold": UNUSED,
     },
     "match": {
         "iou_threshold": 0.25,
         "moving_ratio_threshold": 0.4,  # accepted above 40%
         "track_frames": 1,  # itself and its matches in t-1, t+1
+        "mutual": False,  # the best match, mutual or not
     },
 }
 SECTIONS = {"moving": MovingConfig, "match": MatchConfig}
