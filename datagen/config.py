@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
-from base import load_config, section, setting
+from base import image_size_problem, load_config, section, setting
 from datagen.out.names import AUX_DIR, IGNORE_DIR
 from datagen.tum_config import TumMonoConfig, TumRgbdConfig
 from monorec import CostVolumeConfig, RuntimeConfig
@@ -45,7 +45,9 @@ class DataConfig:
     layout: Literal["kitti", "custom", "tum-rgbd", "tum-mono"] = setting(
         "kitti", "dataset folder layout (tum-rgbd, tum-mono: docs/tum.md)"
     )
-    target_size: tuple[int, int] = setting((256, 512), "H, W of every image the pipeline sees (multiples of 32)")
+    target_size: tuple[int, int] = setting(
+        (256, 512), "H, W of every image the pipeline sees (multiples of 32, each side at most 8192)"
+    )
     left_dir: str = setting("image_2", "KITTI: left colour images")
     right_dir: str = setting("image_3", "KITTI: right colour images")
     poses: str = setting("poses", "KITTI: folder under the dataset root with <seq>.txt (e.g. poses_dvso)")
@@ -63,10 +65,10 @@ class DataConfig:
 
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""
-        h, w = self.target_size
         errors = []
-        if h <= 0 or w <= 0 or h % 32 or w % 32:
-            errors.append(("target_size", f"must be positive multiples of 32, got {list(self.target_size)}"))
+        size_problem = image_size_problem(self.target_size)  # positive multiples of 32, each side <= 8192 px
+        if size_problem is not None:
+            errors.append(("target_size", size_problem))
         if self.frame_count % 2:
             errors.append(
                 ("frame_count", f"must be even (frames before and after the keyframe), got {self.frame_count}")
@@ -330,6 +332,18 @@ class MovingConfig:
     far_min_width: float = setting(
         4.0, "far evidence: median row width (pixels, mask eroded by 1) an instance needs to be swept", ge=0
     )
+    residual_max_pixels: int = setting(
+        0,
+        "static residual: instances smaller than this (pixels) that far evidence does not decide are moving when "
+        "their depth test holds and their static residual exceeds residual_threshold (0 = off, paper)",
+        ge=0,
+    )
+    residual_threshold: float = setting(
+        1.1,
+        "static residual: moving above this mean temporal cost (t-k .. t+k) at the instance's stereo depth over "
+        "the least cost of its temporal sweep",
+        gt=1,
+    )
 
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""
@@ -337,6 +351,8 @@ class MovingConfig:
             return [("silhouette", "needs pooling: instance (it is a criterion on whole instances)")]
         if self.far_frames and self.pooling != "instance":
             return [("far_frames", "needs pooling: instance (it decides whole instances)")]
+        if self.residual_max_pixels and not self.far_frames:
+            return [("residual_max_pixels", "needs far_frames (it uses far evidence's sweeps and frames)")]
         return []
 
 
@@ -351,6 +367,10 @@ class MatchConfig:
         "pool the decision over the instance's track of linked matches to t-k .. t+k (1: t-1, t+1 only, paper)",
         ge=1,
         le=16,
+    )
+    mutual: bool = setting(
+        False,
+        "a match must be mutual: the instance is also its match's best same-class instance (paper: best only)",
     )
 
 
