@@ -5,7 +5,8 @@
 * ``instances.backend: files``: an instance PNG for every frame the run
   reads (processed frames, their temporal frames and match neighbours);
 * pretrained weights for ``maskrcnn`` and ``vgg16`` (unless their
-  ``random_weights`` test option is on);
+  ``random_weights`` test option is on): found in torch's hub cache, else
+  downloaded there now, or refused with ``runtime.offline``;
 * ``depth.backend: monorec``: the checkpoint exists, loads safely and uses
   the config's cost-volume settings.
 
@@ -28,12 +29,13 @@ RANDOM_WEIGHTS_WARNING = (
 
 
 def check_stereo(readers: Sequence[Any]) -> None:
-    """Refuse monocular sequences (masks need a stereo frame)."""
+    """Refuse monocular sequences (masks need a stereo frame); TUM RGB-D and TUM-Mono are always monocular."""
     for reader in readers:
         if not reader.is_stereo:
             raise DatasetError(
-                f"sequence {reader.name} is monocular (no right images): auxiliary masks need a stereo "
-                "frame for the static depth D_t^S and the stereo warp of the moving-pixel rule",
+                f"sequence {reader.name} is monocular ({reader.source.layout} layout, no right images): "
+                "auxiliary masks need a stereo frame: the static depth D_t^S is computed from the stereo "
+                "pair, and the moving-pixel rule warps the stereo frame (build shards with --no-masks instead)",
                 reader.source.root,
             )
 
@@ -56,17 +58,17 @@ def check_models(config: PipelineConfig) -> list[str]:
     """
     warnings: list[str] = []
     if config.instances.backend == "maskrcnn" or config.perceptual.backend == "vgg16":
-        from datagen.weights import MASKRCNN_COCO, VGG16_IMAGENET, resolve_weights  # torch: only when needed
+        from monorec import MASKRCNN_COCO, VGG16_IMAGENET, resolve_weights  # torch: only when needed
     if config.instances.backend == "maskrcnn":
         if config.instances.maskrcnn.random_weights:
             warnings.append(RANDOM_WEIGHTS_WARNING.format(what="Mask R-CNN", key="instances.maskrcnn.random_weights"))
         else:
-            resolve_weights(MASKRCNN_COCO, config.instances.maskrcnn.weights)
+            resolve_weights(MASKRCNN_COCO, config.instances.maskrcnn.weights, offline=config.runtime.offline)
     if config.perceptual.backend == "vgg16":
         if config.perceptual.vgg16.random_weights:
             warnings.append(RANDOM_WEIGHTS_WARNING.format(what="VGG-16", key="perceptual.vgg16.random_weights"))
         else:
-            resolve_weights(VGG16_IMAGENET, config.perceptual.vgg16.weights)
+            resolve_weights(VGG16_IMAGENET, config.perceptual.vgg16.weights, offline=config.runtime.offline)
     if config.depth.backend == "monorec":
         from datagen.stages.depth_monorec import check_depth_model, load_depth_model
 

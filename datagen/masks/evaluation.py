@@ -50,7 +50,7 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 from PIL import Image
 
-from datagen.masks import outputs
+from datagen.out import aux_files, mask_files, names
 from datagen.readers.crop_resize import compute_crop_box, crop_resize_labels
 from monorec import mask_figures
 
@@ -267,10 +267,10 @@ def read_decisions(pred_root: Path, sequence: str, frame_id: int) -> Optional[li
     Raises:
         GroundTruthError: the file exists but is not an aux record (or a record lacks ``id``, ``pixels``, ``decision``).
     """
-    if not outputs.aux_json_path(pred_root, sequence, frame_id).is_file():
+    if not names.aux_json_path(pred_root, sequence, frame_id).is_file():
         return None
     try:
-        records = outputs.read_aux(pred_root, sequence, frame_id)["instances"]
+        records = aux_files.read_aux(pred_root, sequence, frame_id)["instances"]
         return [{"id": int(r["id"]), "pixels": int(r["pixels"]), "decision": str(r["decision"])} for r in records]
     except (ValueError, KeyError, TypeError) as exc:
         raise GroundTruthError(f"sequence {sequence} frame {frame_id}: unreadable decisions: {exc}") from None
@@ -339,22 +339,22 @@ def evaluate_masks(
         raise GroundTruthError(f"min_pixels must be >= 1, got {min_pixels}")
     pred_root, gt_root = Path(pred_root), Path(gt_root)
     if sequences is None:
-        folder = pred_root / outputs.SEQUENCES_DIR
-        sequences = (
-            sorted(p.name for p in folder.iterdir() if (p / outputs.MASK_DIR).is_dir()) if folder.is_dir() else []
-        )
+        folder = names.sequences_dir(pred_root)
+        sequences = sorted(p.name for p in folder.iterdir() if (p / names.MASK_DIR).is_dir()) if folder.is_dir() else []
     if not sequences:
-        raise GroundTruthError(f"{pred_root}: no predicted masks (expected sequences/<seq>/mvobj_mask/*.npy)")
+        raise GroundTruthError(
+            f"{pred_root}: no predicted masks (expected {names.SEQUENCES_DIR}/<seq>/{names.MASK_DIR}/*.npy)"
+        )
     result = MaskEvaluation(min_pixels=min_pixels)
     for seq in sequences:
-        predicted = outputs.list_masks(pred_root, seq)
+        predicted = mask_files.list_masks(pred_root, seq)
         if not predicted:
-            raise GroundTruthError(f"{outputs.sequence_dir(pred_root, seq) / outputs.MASK_DIR}: no predicted masks")
+            raise GroundTruthError(f"{names.mask_dir(pred_root, seq)}: no predicted masks")
         truth = gt_frames(gt_root, seq)
         states = read_states(gt_root, seq)
         counts = Counts()
         for frame_id in sorted(set(predicted) & set(truth)):
-            pred = outputs.load_mask_file(predicted[frame_id])
+            pred = mask_files.load_mask_file(predicted[frame_id])
             gt = _to_size(np.load(truth[frame_id], allow_pickle=False).astype(bool), pred.shape)
             labels = read_labels(gt_root, seq, frame_id, pred.shape)
             decisions = read_decisions(pred_root, seq, frame_id)

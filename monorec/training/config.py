@@ -14,6 +14,14 @@ from monorec.config import RuntimeConfig
 # The four training stages of the paper (section 3.4), in the order they run.
 TRAIN_STAGES = ("depth_bootstrap", "mask_bootstrap", "mask_refinement", "depth_refinement")
 TrainStage = Literal["depth_bootstrap", "mask_bootstrap", "mask_refinement", "depth_refinement"]
+# model.pretrained_resnet values beside a file path (monorec/training/pretrained.py reads them).
+IMAGENET = "imagenet"  # torchvision's ImageNet ResNet-18 (the paper's): torch's hub cache, fetched when missing
+RANDOM_ENCODER = "none"  # a random encoder on purpose (a warning says so)
+DEPRECATED_HUB = "hub"  # the old name of imagenet: accepted with a deprecation note
+NULL_ENCODER_REFUSED = (
+    f"null is no longer accepted (it meant a random encoder): write {IMAGENET} (torchvision's ImageNet "
+    f"weights, the paper's and the default) or {RANDOM_ENCODER} (a random encoder on purpose), or give a file"
+)
 MONITORED = Literal["loss", "abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3", "precision", "recall", "iou"]
 
 
@@ -36,9 +44,10 @@ class TrainModelConfig:
     )
     freeze_resnet: bool = setting(True, "keep the ResNet-18 feature extractor fixed (official default)")
     pretrained_resnet: Optional[str] = setting(
-        None,
-        "ImageNet ResNet-18 weights: null = random (never downloaded), 'hub' = torch's hub cache, "
-        "else a file (the paper used ImageNet weights)",
+        IMAGENET,
+        "encoder weights: imagenet = torchvision's ImageNet ResNet-18 (the paper's), from torch's hub cache, "
+        "downloaded there when missing (not with runtime.offline); none = random on purpose (a warning); "
+        "else a file. The old hub reads as imagenet (deprecated); the old null is refused",
     )
 
     def check(self) -> list[tuple[str, str]]:
@@ -46,6 +55,9 @@ class TrainModelConfig:
         near, far = self.inv_depth_min_max
         if not (near > far > 0):
             return [("inv_depth_min_max", f"needs near > far > 0 (inverse depths), got {list(self.inv_depth_min_max)}")]
+        if self.pretrained_resnet is None:
+            # null was the old default, a silently random encoder: make the choice explicit.
+            return [("pretrained_resnet", NULL_ENCODER_REFUSED)]
         return []
 
 
@@ -66,11 +78,16 @@ class TrainDataConfig:
         False, "train only on samples whose auxiliary mask is non-empty (official index masks, mask stages)"
     )
     color_augmentation: bool = setting(True, "official colour jitter on training samples")
-    batch_size: int = setting(8, "training samples per step", ge=1)
+    batch_size: int = setting(
+        8, "training samples per step: the global batch, divided among the ranks of a distributed run", ge=1
+    )
     val_batch_size: int = setting(8, "validation samples per batch", ge=1)
     max_val_samples: Optional[int] = setting(None, "validate on the first N validation samples only; null = all", ge=1)
     num_workers: Optional[int] = setting(
-        None, "loader worker processes (0 = in the training process); null = the CPUs, at most 4", ge=0
+        None,
+        "loader worker processes (0 = in the training process); null = the CPUs (shared by a machine's ranks), "
+        "at most 4",
+        ge=0,
     )
 
 
@@ -145,6 +162,12 @@ class TrainerConfig:
     amp: bool = setting(False, "mixed precision (CUDA only; ignored with a note on the CPU)")
     tensorboard: bool = setting(True, "also log to TensorBoard in <out>/tensorboard when the package is installed")
     progress: bool = setting(True, "progress bar with loss and throughput on stderr")
+    collective_timeout_s: float = setting(
+        600.0,
+        "runs of several processes (torchrun): seconds a rank waits for the others in one exchange "
+        "(gradients, metrics, the end of the run) before the run fails",
+        gt=0,
+    )
 
 
 @dataclass(frozen=True)
