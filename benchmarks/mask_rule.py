@@ -68,7 +68,9 @@ SUITES = {
     "test": (30, 31, 32),  # never used for a decision
     # Issue 26 (--scenario small-movers, 16 and 24 frames): its options were chosen on these ...
     "movers-tuning": (50, 51, 52, 53, 54, 55, 56, 57),
-    "movers-test": (40, 41, 42, 43, 44, 45),  # ... and these were run once, after the choice
+    # ... and these were run once, after the choice. Fixed before any rule change of issue 26's second part (the
+    # first part's helper may have looked at 40-45, so they are neither tuning nor test seeds now).
+    "movers-test": (60, 61, 62, 63, 64, 65),
 }
 SCENARIO_SUITES = {"default": ("tuning", "test"), "small-movers": ("movers-tuning", "movers-test")}
 # configs/classical.yaml with issue 13's options off: its behaviour before them (``--today``). The shipped
