@@ -8,7 +8,7 @@ Sections (each a ``<section id=...>``, present even when its data is not):
 * ``config``: the config hash, backends, device and the full recorded config;
 * ``stages``: per-stage tasks (computed, cached, failed, skipped) and task / wall seconds;
 * ``decisions``: instances by decision per sequence and class, failures and skips;
-* ``evaluation``: the ``datagen evaluate`` figures, when there are any;
+* ``evaluation``: the ``datagen evaluate`` figures and undecided counts, when there are any;
 * ``pointcloud``: the preview of the last ``datagen pointcloud``, when there is one;
 * ``previews``: at most 60 evenly spaced preview thumbnails, each linking to its full preview (last: the longest).
 
@@ -192,7 +192,41 @@ def _evaluation(c: ReportContents) -> str:
     rows = [(name, b["counts"]["frames"], *(_fmt(b["figures"].get(key)) for key, _ in FIGURES)) for name, b in blocks]
     size = c.evaluation.get("min_pixels", 1)
     note = f"<p>{esc(c.evaluation_source)}; instance figures for instance-frames of at least {esc(size)} pixels.</p>"
-    return note + _table(("sequence", "frames", *(label for _, label in FIGURES)), rows)
+    return note + _table(("sequence", "frames", *(label for _, label in FIGURES)), rows) + _undecided(blocks, size)
+
+
+def _undecided(blocks: list[tuple[str, dict]], size: object) -> str:
+    """The undecided instance-frames per sequence and overall, and how many of them the GT calls moving.
+
+    Evaluations without decision counts (files saved before they existed, or
+    runs without aux records) give a line saying so: an undecided count of 0
+    would claim what nobody counted.
+    """
+    counted = [(name, b["counts"]) for name, b in blocks if b["counts"].get("decision_frames")]
+    if not counted:
+        return _missing("no undecided counts: the evaluation read no per-instance decisions (aux/<frame>.json)")
+    rows = []
+    for name, n in counted:
+        share = n["undecided"] / n["instances"] if n.get("instances") else None
+        no_gt = n["undecided"] - n["undecided_moving"] - n["undecided_parked"]
+        row = (n["instances"], n["undecided"], _fmt(share), n["undecided_moving"], n["undecided_parked"], no_gt)
+        rows.append((name, *row, n.get("undecided_all", "-"), n.get("undecided_moving_all", "-")))
+    head = (
+        "sequence",
+        "instance-frames",
+        "undecided",
+        "share",
+        "of them GT moving",
+        "GT parked",
+        "no GT instance",
+        "undecided (all sizes)",
+        "GT moving (all sizes)",
+    )
+    note = (
+        f"<p>Undecided instance-frames of at least {esc(size)} pixels: not in the mask, no moving ratio on them "
+        "or their track; they train as static unless export.ignore_mask writes them.</p>"
+    )
+    return note + _table(head, rows)
 
 
 def _pointcloud(c: ReportContents) -> str:

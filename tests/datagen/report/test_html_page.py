@@ -15,7 +15,7 @@ import pytest
 
 from base.config import config_hash
 from datagen.config import load_pipeline_config
-from datagen.masks.evaluation import GT_FORMAT
+from datagen.masks.evaluation import GT_FORMAT, Counts, MaskEvaluation
 from datagen.out import aux_files, names
 from datagen.out.cloud_record import RECORD_SCHEMA_VERSION
 from datagen.out.evaluation_file import saved_evaluation
@@ -132,6 +132,7 @@ def test_every_section_is_there_and_self_contained(full_run):
     assert "abc123" in text and config_hash(cfg) in text  # the summary's hash and the recorded config
     assert "0.910" in text and "0.750" in text and "my-figures.json" in text  # the saved evaluation
     assert "1234 written of 1300 kept" in text
+    assert "no undecided counts" in text  # the saved figures carry no decision counts: none are claimed
     assert [alt for sec, _, alt in page.images if sec == "pointcloud"] == ["point-cloud preview"]
     # At most 60 thumbnails, evenly spaced over all previews, each linking to its full preview in OUT.
     thumbs = [alt for sec, _, alt in page.images if sec == "previews"]
@@ -180,3 +181,16 @@ def test_evenly_spaced_and_saved_evaluation(tmp_path):
     (tmp_path / "other.json").write_text('{"a": 1}')
     (tmp_path / "bad.json").write_text("{")
     assert saved_evaluation(tmp_path) == (None, "")
+
+
+def test_the_evaluation_shows_the_undecided_counts(tmp_path):
+    counts = Counts(frames=4, decision_frames=4, instances=50, undecided=10, undecided_moving=3, undecided_parked=6)
+    counts.instances_all, counts.undecided_all, counts.undecided_moving_all = 70, 25, 8
+    evaluation = MaskEvaluation(sequences={"00": counts}, min_pixels=20).to_json()
+    contents = read_contents(tmp_path, (evaluation, "given"))
+    page = Page(render_page(contents))
+    cells = page.text[page.text.index("GT moving (all sizes)") + 1 :]
+    # sequence 00, then overall: instance-frames, undecided, share, GT moving, GT parked, no GT instance, all sizes.
+    assert cells[:9] == ["00", "50", "10", "0.200", "3", "6", "1", "25", "8"]
+    assert cells[9:18] == ["overall", "50", "10", "0.200", "3", "6", "1", "25", "8"]
+    assert "Undecided instance-frames of at least 20 pixels" in " ".join(page.text)
