@@ -315,6 +315,8 @@ def decide_keyframe(
         iou_threshold=match.iou_threshold,
         moving_ratio_threshold=match.moving_ratio_threshold,
         mutual=match.mutual,
+        weighting=match.weighting,
+        min_ratios=match.min_ratios,
         **track,
     )
     return FrameDecision(result, previous if before is not None else None, following if after is not None else None)

@@ -52,3 +52,16 @@ def test_linked_matches_follow_the_track_until_it_ends():
     # A missing frame ends every track there.
     index, _ = linked_matches(frames[0], [frames[1], None, frames[2]], iou_threshold=0.25)
     assert index[:, 0].tolist() == [0, -1, -1]
+
+
+def test_mutual_matches_only():
+    # The match's best instance in t is a (IoU 0.9 against c's 0.46): with mutual, c keeps no match at all.
+    a, c = box(0, 10, 0, 10), box(0, 10, 4, 14)
+    cur = instances([a, c], ["car", "car"])
+    other = instances([box(0, 10, 1, 10)], ["car"], ids=[7])
+    idx, _ = best_matches(cur, other, iou_threshold=0.25)
+    assert idx.tolist() == [0, 0]
+    idx, iou = best_matches(cur, other, iou_threshold=0.25, mutual=True)
+    assert idx.tolist() == [0, -1] and iou[1] == 0.0
+    index, _ = linked_matches(cur, [other, other], iou_threshold=0.25, mutual=True)
+    assert index[:, 1].tolist() == [-1, -1]

@@ -189,3 +189,20 @@ def test_undecided_pixels_leave_out_the_mask():
     assert np.array_equal(ignore, b & ~a) and not (ignore & r.mask).any()
     with pytest.raises(ValueError, match="records"):
         undecided_pixels(r, instances([a], ["car"]))
+
+
+def test_track_weighting_and_min_ratios():
+    """match.weighting: iou weighs each match by the link IoUs from t; match.min_ratios: too few ratios, undecided."""
+    mask = box(2, 12, 2, 12)  # 100 pixels
+    cur = scored([mask], ["car"], [0.0])
+    prev = scored([box(2, 12, 7, 17)], ["car"], [1.0], ids=[11])  # IoU 50 / 150 = 1/3
+    plain = match_frame(cur, prev, None, **THRESHOLDS).records[0]
+    assert plain.mean_ratio == pytest.approx(0.5) and plain.decision == "moving"
+    weighted = match_frame(cur, prev, None, weighting="iou", **THRESHOLDS).records[0]
+    assert weighted.mean_ratio == pytest.approx((1 / 3) / (1 + 1 / 3)) and weighted.decision == "static"
+    with pytest.raises(ValueError, match="weighting"):
+        match_frame(cur, prev, None, weighting="area", **THRESHOLDS)
+    # Two ratios (its own and t-1's): enough for min_ratios 2, not for 3.
+    assert match_frame(cur, prev, None, min_ratios=2, **THRESHOLDS).records[0].decision == "moving"
+    few = match_frame(cur, prev, None, min_ratios=3, **THRESHOLDS).records[0]
+    assert few.decision == "undecided" and few.mean_ratio is None and few.moving_ratio == 0.0
