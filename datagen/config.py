@@ -370,14 +370,8 @@ class MatchConfig:
         False,
         "a match must be mutual: the instance is also its match's best same-class instance (paper: best only)",
     )
-    weighting: Literal["none", "iou"] = setting(
-        "none",
-        "track pooling: none (the mean of the ratios, paper) or iou (each match's ratio weighs the product of the "
-        "link IoUs from t to it)",
-    )
-    min_ratios: int = setting(
-        1, "fewer moving ratios than this on the instance and its matches leave it undecided (1: paper)", ge=1
-    )
+    weighting: Literal["none", "iou"] = setting("none", "track pooling: none (plain mean, paper) or iou (link IoU weights)")
+    min_ratios: int = setting(1, "fewer ratios on the instance and its track: undecided (1: paper)", ge=1)
 
 
 @dataclass(frozen=True)
