@@ -370,7 +370,7 @@ class MatchConfig:
         False,
         "a match must be mutual: the instance is also its match's best same-class instance (paper: best only)",
     )
-    weighting: Literal["none", "iou"] = setting("none", "track pooling: none (plain mean, paper) or iou (link IoU weights)")
+    weighting: Literal["none", "iou"] = setting("none", "track pooling: none (mean, paper) or iou (link IoU weights)")
     min_ratios: int = setting(1, "fewer ratios on the instance and its track: undecided (1: paper)", ge=1)
 
 
