@@ -14,7 +14,11 @@ Cases, on one synthetic sequence (``datagen synth``, 256 x 512):
    forward pass costs the same whatever the weights; torchvision's default
    internal size, shorter side 800);
 4. ``vgg16``: classical with the VGG-16 perceptual error (random weights);
-5. ``maskrcnn+vgg16``: both (the paper's learned parts, classical depth).
+5. ``maskrcnn+vgg16``: both (the paper's learned parts, classical depth);
+6. ``classical-off``: classical with issue 13's options off (far evidence, track pooling);
+7. ``movers-options``: classical with issue 26's options on (static residual, mutual matches, IoU-weighted
+   track pooling, at least 2 ratios): with ``--cases classical classical-off movers-options`` each
+   option set's cost per frame, in seconds and as a fraction of the official cost volume of the same run.
 
 Each case runs ``--repeats`` times in this process (``--workers 0``; the old
 code in its child process), each time into a fresh output folder (nothing
@@ -71,6 +75,14 @@ PIPELINE_GOAL = 0.4  # whole-pipeline s/frame over the official cost volume
 OPTIONS_GOAL = 1.5  # classical.yaml as shipped over the same with issue 13's options off, s/frame
 # Issue 13's options (far evidence, track pooling) off: the baseline of the 1.5x bar (--cases classical classical-off).
 CASES["classical-off"] = ["moving.far_frames=0", "match.track_frames=1"]
+# Issue 26's options on top of classical.yaml (off there): what they cost per frame, against the official cost volume.
+CASES["movers-options"] = [
+    "moving.residual_max_pixels=1000",
+    "match.mutual=true",
+    "match.weighting=iou",
+    "match.min_ratios=2",
+]
+OPTION_PAIRS = (("classical", "classical-off"), ("movers-options", "classical"))  # (with, without) the options
 
 
 def run_case(config: str, dataset: str, overrides: list[str], out: str, threads: int) -> dict:
@@ -209,6 +221,7 @@ def main() -> int:
             rows, official_s = measure(dataset, args.cases, args.repeats, threads, Path(tmp), old)
             print_table(rows, threads, args.frames, args.repeats)
             options_ratio(rows)
+            options_cost(rows, statistics.median(official_s))
             by_case = {r[0]: r for r in rows}
             summary.append((threads, by_case, statistics.median(official_s)))
     print(f"\nsummary: seconds per frame, medians of {args.repeats} alternating repeats (this run only)")
@@ -244,6 +257,26 @@ def options_ratio(rows) -> None:
     if "classical" in spf and "classical-off" in spf:
         ratio = spf["classical"] / spf["classical-off"]
         print(f"options on / off, seconds per frame (wall): {ratio:.2f} (goal <= {OPTIONS_GOAL})")
+
+
+def options_cost(rows, official: float) -> None:
+    """Per pair of :data:`OPTION_PAIRS` run: what the options add per frame, in s and over the official cost volume.
+
+    Two figures: the wall time per frame (setup and export included) and the
+    moving and match stages' task seconds per frame (medians), where the
+    options do their work.
+    """
+    by_case = {case: (med, s) for case, med, _, _, s in rows}
+    for with_options, without in OPTION_PAIRS:
+        if with_options not in by_case or without not in by_case:
+            continue
+        (med_on, wall_on), (med_off, wall_off) = by_case[with_options], by_case[without]
+        stages = sum(med_on.get(s, 0.0) - med_off.get(s, 0.0) for s in ("moving", "match"))
+        print(
+            f"{with_options} over {without}: wall {wall_on - wall_off:+.3f} s/frame "
+            f"({(wall_on - wall_off) / official:+.3f} of the official cost volume's {official:.3f} s), "
+            f"moving + match {stages:+.3f} s/frame ({stages / official:+.3f})"
+        )
 
 
 if __name__ == "__main__":
