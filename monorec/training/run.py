@@ -266,6 +266,7 @@ def train(
     val_shards = val_shards if val_shards is not None else cfg.data.val_shards
     start = init if init is not None else cfg.init_from
     inputs = RunInputs(shards, val_shards, start if resume is None else None, resume, verify)  # resume loads it all
+    distributed.follow_the_launcher()  # a rank of torchrun ends with it, even when it is SIGKILLed
     ranks = distributed.from_environment()
     check_global_batch(cfg.data.batch_size, ranks.world_size)
     device = rank_device(resolve_device(cfg.runtime.device), ranks)
@@ -279,7 +280,6 @@ def _run(
     """Set up the stage's run on this rank (see :func:`train`) and train it."""
     spec = STAGES[cfg.stage]
     seed_everything(cfg.runtime.seed)
-    out.mkdir(parents=True, exist_ok=True)
     if inputs.verify:
         for folder in (inputs.shards, inputs.val_shards):
             if folder is not None:
@@ -289,10 +289,12 @@ def _run(
     check_monitor(cfg, spec, mask_metrics)
     model = _initial_model(cfg, spec, inputs.init, device, log)
     optimizer, scheduler, scaler = _optimization(model, cfg, device, log)
-    logs = RunLogs(out, cfg.trainer.tensorboard, enabled=ranks.main)
     state = TrainState(monitor_best=math.inf if cfg.trainer.monitor_mode == "min" else -math.inf)
     if inputs.resume is not None:
         state = _resume(Path(inputs.resume), cfg, model, optimizer, scheduler, scaler, ranks.world_size, log)
+    out.mkdir(parents=True, exist_ok=True)  # only now: a run that cannot start (a bad checkpoint) creates no folder
+    logs = RunLogs(out, cfg.trainer.tensorboard, enabled=ranks.main)
+    if inputs.resume is not None:
         logs.resume_at(state.epoch, state.step)
         log(f"resumed from {inputs.resume}: epoch {state.epoch} done, step {state.step}")
     if ranks.main:
