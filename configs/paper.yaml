@@ -66,5 +66,7 @@ match:
   moving_ratio_threshold: 0.4    # accepted when > 40 percent moving pixels on average
   track_frames: 1                # itself and its matches in t-1, t+1
   mutual: false                  # the best match, mutual or not
+  weighting: none                # the plain mean over itself and its matches
+  min_ratios: 1                  # one ratio (its own or a match's) decides
 runtime:
   device: auto

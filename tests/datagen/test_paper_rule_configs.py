@@ -56,6 +56,8 @@ PAPER = {
         "moving_ratio_threshold": 0.4,  # accepted above 40%
         "track_frames": 1,  # itself and its matches in t-1, t+1
         "mutual": False,  # the best match, mutual or not
+        "weighting": "none",  # the plain mean over itself and its matches
+        "min_ratios": 1,  # one ratio (its own or a match's) decides
     },
 }
 SECTIONS = {"moving": MovingConfig, "match": MatchConfig}
