@@ -8,6 +8,7 @@ into :class:`Frame` objects exactly as the official loader would.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Optional
@@ -19,6 +20,7 @@ from datagen.errors import DatasetError
 from datagen.readers.calibration import Calibration
 from datagen.readers.crop_resize import CropBox, compute_crop_box, crop_resize_image, target_intrinsics
 from datagen.readers.depth_targets import dvso_inverse_depth, lidar_inverse_depth, tum_inverse_depth
+from datagen.readers.image_cache import ImageCache
 from datagen.readers.image_modes import DECODE_ERRORS, check_colour_mode
 from datagen.readers.poses import path_length
 from monorec import frame_offsets
@@ -158,6 +160,8 @@ class SequenceReader:
         folders = {p.parent for p in (*source.left.values(), *source.right.values())}
         self._opened_from: tuple[Path, ...] = (*source.metadata_files, *sorted(folders))
         self.stereo_transform: Optional[np.ndarray] = None
+        # Each image is read by several tasks of a run (keyframe, temporal and far frame, preview).
+        self._images = ImageCache()
         if source.right:
             s = np.eye(4, dtype=np.float32)
             s[0, 3] = cal.baseline
@@ -230,6 +234,10 @@ class SequenceReader:
                 (grey without ``convert_grey``).
         """
         path = self.image_path(frame_id, right)
+        return self._images.read(path, functools.partial(self._decode_image, path, frame_id))
+
+    def _decode_image(self, path: Path, frame_id: int) -> np.ndarray:
+        """:meth:`read_image` without the cache."""
         try:
             with Image.open(path) as img:
                 check_colour_mode(img.mode, path, frame_id, self.convert_grey)
