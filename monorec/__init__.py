@@ -40,6 +40,8 @@ _EXPORTS = {
     "sample_checksum": "monorec.shard_format",
     "shard_format": "monorec.shard_format",
     "ssim_error": "monorec.ssim",
+    "ssim_error_against": "monorec.ssim",
+    "reference_stats": "monorec.ssim",
     "MASKRCNN_COCO": "monorec.weights",
     "VGG16_IMAGENET": "monorec.weights",
     "WeightsError": "monorec.weights",

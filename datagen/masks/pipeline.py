@@ -74,7 +74,7 @@ from datagen.out.summary import FrameProblem
 from datagen.run_resources import sequence_reader
 from datagen.stages.matching import decide_keyframe
 from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence
-from datagen.threads import run_threads
+from datagen.threads import fixed_threads, run_threads
 from monorec import frame_offsets
 from workflows import SEQUENCE_SCOPE, StageInput, StageSpec
 
@@ -248,9 +248,13 @@ def depth_model(ctx: Any) -> Any:
 # ------------------------------------------------------------------ stages
 
 
-@run_threads
 def compute_instances(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> Instances:
-    """Instances of the keyframe (files or Mask R-CNN backend)."""
+    """Instances of the keyframe (files or Mask R-CNN backend).
+
+    Only Mask R-CNN runs with ``workflow.threads``: the files backend is
+    numpy and PIL, whose results no thread count changes, and setting the
+    count would import torch (seconds) in a task that needs none.
+    """
     cfg = ctx.config
     reader = sequence_reader(ctx, sequence)
     if cfg.instances.backend == "files":
@@ -258,7 +262,8 @@ def compute_instances(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -
 
         return FileInstances.from_reader(reader, cfg.instances)(frame_id)
     if cfg.instances.backend == "maskrcnn":
-        return maskrcnn_model(ctx)([reader.read_image(frame_id)])[0]
+        with fixed_threads(cfg.workflow.threads):
+            return maskrcnn_model(ctx)([reader.read_image(frame_id)])[0]
     raise ValueError(f"unknown instances.backend {cfg.instances.backend!r}")
 
 

@@ -58,7 +58,7 @@ from datagen.stages.moving_votes import combine_votes, pool_instances
 from datagen.stages.perceptual import PerceptualBackend
 from datagen.stages.silhouette import silhouette_criterion
 from datagen.stages.types import DepthMaps, Instances, MovingEvidence
-from datagen.stages.views import KeyframeViews
+from datagen.stages.views import KeyframeViews, unit_image
 
 
 def moving_evidence(
@@ -170,8 +170,9 @@ def _pixel_criteria(
             if occlude
             else None
         )
-        e1, ok1 = stereo_error(views, depth, perceptual)
-        e2, ok2 = temporal_error(views, depth, perceptual, moving.temporal_reduction, occluded)
+        keyframe = unit_image(views.keyframe, perceptual.device)  # one tensor: the backend's keyframe terms are kept
+        e1, ok1 = stereo_error(views, depth, perceptual, keyframe)
+        e2, ok2 = temporal_error(views, depth, perceptual, moving.temporal_reduction, occluded, keyframe)
     e1, ok1, e2, ok2 = (t.cpu().numpy() for t in (e1, ok1, e2, ok2))
     ok1, ok2 = texture_gate(views.keyframe, moving.min_texture, ok1, ok2)
     ratio, ok3 = depth_ratio(depth)

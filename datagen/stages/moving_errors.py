@@ -39,39 +39,49 @@ def depth_tensor(depth: np.ndarray, valid: np.ndarray, device: Device) -> torch.
 
 
 def stereo_error(
-    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualBackend
+    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualBackend, keyframe: Optional[torch.Tensor] = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """pe_stereo(x, D_t(x)): the stereo frame warped into t with D_t.
+
+    Args:
+        views: the keyframe and its stereo frame.
+        depth: D_t is used.
+        perceptual: the error backend.
+        keyframe: ``unit_image(views.keyframe)`` on the perceptual device, or
+            None to make it; one tensor passed to both errors lets the
+            backend keep its terms of the keyframe between them.
 
     Returns:
         error (H, W) float32 and valid (H, W) bool, on the perceptual device.
     """
     dev = perceptual.device
+    keyframe = unit_image(views.keyframe, dev) if keyframe is None else keyframe
     d = depth_tensor(depth.temporal, depth.temporal_valid, dev)
     k = matrix(views.intrinsics, dev)
     warped, valid = warp_frame(
         unit_image(views.stereo, dev), d, matrix(views.pose, dev), matrix(views.stereo_pose, dev), k
     )
-    err, ok = perceptual.error(unit_image(views.keyframe, dev), warped, valid)
+    err, ok = perceptual.error(keyframe, warped, valid)
     return err[0], ok[0]
 
 
 def temporal_errors(
-    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualBackend
+    views: KeyframeViews, depth: DepthMaps, perceptual: PerceptualBackend, keyframe: Optional[torch.Tensor] = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """pe_t'(x, D_t^S(x)) of every temporal frame, before they are combined.
+    """pe_t'(x, D_t^S(x)) of every temporal frame, before they are combined (``keyframe``: :func:`stereo_error`).
 
     Returns:
         error (F, H, W) float32 and valid (F, H, W) bool, on the perceptual device.
     """
     dev = perceptual.device
+    keyframe = unit_image(views.keyframe, dev) if keyframe is None else keyframe
     n = len(views.frames)
     d = depth_tensor(depth.static, depth.static_valid, dev).expand(n, -1, -1, -1)
     k = matrix(views.intrinsics, dev).expand(n, -1, -1)
     frames = torch.cat([unit_image(f, dev) for f in views.frames])
     poses = torch.cat([matrix(p, dev) for p in views.frame_poses])
     warped, valid = warp_frame(frames, d, matrix(views.pose, dev).expand(n, -1, -1), poses, k)
-    return perceptual.error(unit_image(views.keyframe, dev), warped, valid)
+    return perceptual.error(keyframe, warped, valid)
 
 
 def combine_frames(
@@ -107,6 +117,7 @@ def temporal_error(
     perceptual: PerceptualBackend,
     reduction: str,
     occluded: Optional[torch.Tensor] = None,
+    keyframe: Optional[torch.Tensor] = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """combine_t' pe_t'(x, D_t^S(x)) over the temporal frames valid at x.
 
@@ -116,12 +127,13 @@ def temporal_error(
         perceptual: the error backend.
         reduction: ``mean`` (paper) or ``min`` over the frames valid at x.
         occluded: (F, H, W) bool, frames to ignore per pixel (occlusion), or None.
+        keyframe: as :func:`stereo_error`'s.
 
     Returns:
         error (H, W) float32 and valid (H, W) bool (at least one frame valid,
         not occluded).
     """
-    err, ok = temporal_errors(views, depth, perceptual)
+    err, ok = temporal_errors(views, depth, perceptual, keyframe)
     return combine_frames(err, ok, reduction, occluded)
 
 

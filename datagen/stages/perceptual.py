@@ -37,7 +37,14 @@ import torch.nn.functional as F
 from torchvision.models import vgg as tv_vgg
 
 from datagen.config import PerceptualConfig
-from monorec import VGG16_IMAGENET, load_into, load_state_dict, resolve_weights, ssim_error
+from monorec import (
+    VGG16_IMAGENET,
+    load_into,
+    load_state_dict,
+    reference_stats,
+    resolve_weights,
+    ssim_error_against,
+)
 
 # torchvision's ImageNet normalisation (VGG16_Weights.IMAGENET1K_V1.transforms()).
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -209,9 +216,25 @@ class SSIMPerceptual(PerceptualBackend):
         temporal_threshold: float = 0.2,
     ):
         super().__init__(stereo_threshold, temporal_threshold, device)
+        self._kept: Optional[tuple[torch.Tensor, int, tuple]] = None  # keyframe, its version, its terms
+
+    def reference(self, keyframe: torch.Tensor) -> tuple:
+        """The keyframe's SSIM terms (``monorec.ssim.ReferenceStats``), kept for the next call with the same keyframe.
+
+        The moving stage compares one keyframe with the stereo frame and then
+        with the temporal frames: its terms are computed once (the same tensor, unchanged since: its version).
+        A (1, 3, H, W)
+        keyframe's terms broadcast against any batch of warped frames.
+        """
+        kept = self._kept
+        if kept is not None and kept[0] is keyframe and kept[1] == keyframe._version:
+            return kept[2]
+        terms = reference_stats(keyframe)
+        self._kept = (keyframe, keyframe._version, terms)
+        return terms
 
     def _error(self, keyframe, warped, valid):
-        err = ssim_error(warped, keyframe.expand_as(warped)).mean(dim=1)
+        err = ssim_error_against(warped, self.reference(keyframe)).mean(dim=1)
         # The SSIM window reaches one pixel in every direction (reflection at
         # the image border stays inside the window).
         invalid = F.max_pool2d((~valid).float(), SSIM_WINDOW, stride=1, padding=SSIM_WINDOW // 2)
