@@ -54,6 +54,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from datagen.stages.content_cache import ContentCache
 from datagen.stages.silhouette import eroded_masks
 from datagen.stages.types import Instances
 from datagen.stages.views import KeyframeViews, unit_image
@@ -66,6 +67,8 @@ FINE_SPAN = 2  # the fine sweep covers +-2 coarse steps around the coarse minimu
 INSIDE_SHARE = 0.999
 # The sweeps are many small tensor operations: one thread is fastest (and the result independent of workflow.threads).
 SWEEP_THREADS = 1  # a bilinear sample counts when (nearly) all its weight is inside the frame
+# The next keyframe's window t-k .. t+k is this one's shifted by one frame: keep its frames' high passes.
+_HIGH_PASSED = ContentCache(capacity=24)
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,11 @@ class FarEvidence:
 
 
 def high_pass(image: np.ndarray) -> torch.Tensor:
-    """(H, W, 3) uint8 -> (1, 1, H, W) float32 grey minus its 3 x 3 mean, in [0, 1] units."""
+    """(H, W, 3) uint8 -> (1, 1, H, W) float32 grey minus its 3 x 3 mean, in [0, 1] units (shared: do not edit)."""
+    return _HIGH_PASSED.get(image, _high_pass)
+
+
+def _high_pass(image: np.ndarray) -> torch.Tensor:
     grey = unit_image(image).mean(dim=1, keepdim=True)
     mean = F.avg_pool2d(grey, HIGH_PASS_WINDOW, stride=1, padding=HIGH_PASS_WINDOW // 2, count_include_pad=False)
     return grey - mean
