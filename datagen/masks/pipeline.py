@@ -83,6 +83,7 @@ NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of tempor
 STAGE_VERSION = "1"
 # 2: the classical backend computes its sweep with OpenCV (datagen/stages/plane_sweep.py): other depths than 1.
 DEPTH_STAGE_VERSION = "2"
+INSTANCES_STAGE_VERSION = "2"  # 2: the cache file holds the masks' bits packed (datagen/masks/stage_results.py)
 EXPORT_VERSION = "2"  # 2: one export task per frame, results list the files written
 
 
@@ -351,7 +352,7 @@ def _instances_spec() -> StageSpec:
         compute_instances,
         save_instances,
         load_instances,
-        version=STAGE_VERSION,
+        version=INSTANCES_STAGE_VERSION,
         source_files=instance_files,
     )
 

@@ -5,8 +5,9 @@ The stage specs of :mod:`datagen.masks.pipeline` name these functions as their
 files (``<work>/<sequence>/<stage>/<frame>-<key>.npz``, :func:`workflows.cache.result_path`).
 Every array file is an ``.npz`` read back with ``allow_pickle=False``; per stage, its saver, file and keys:
 
-* instances: :func:`save_instances`, compressed npz: ``masks`` (N, H, W) bool,
-  ``classes`` (N,) str, ``scores`` (N,) float32, ``ids`` (N,) int64, ``hw`` (2,) int64 (H, W).
+* instances: :func:`save_instances`, compressed npz: ``masks`` (N, H, ceil(W / 8)) uint8, the
+  (N, H, W) bool masks with each row's bits packed (``np.packbits`` along W: eight times less to
+  compress), ``classes`` (N,) str, ``scores`` (N,) float32, ``ids`` (N,) int64, ``hw`` (2,) int64 (H, W).
 * depth: :func:`save_depth`, npz: one key per :class:`~datagen.stages.types.DepthMaps`
   field: ``temporal``, ``temporal_valid``, ``static``, ``static_valid``.
 * moving: :func:`save_moving`, npz: one key per :class:`~datagen.stages.types.MovingEvidence`
@@ -61,7 +62,7 @@ def save_instances(result: Instances, path: Path) -> None:
     # Masks are mostly zeros: compressed they are a few kB instead of N*H*W bytes.
     np.savez_compressed(
         buf,
-        masks=result.masks,
+        masks=np.packbits(result.masks, axis=-1),
         classes=np.array(result.classes, dtype=str),
         scores=result.scores,
         ids=result.ids,
@@ -73,8 +74,9 @@ def save_instances(result: Instances, path: Path) -> None:
 def load_instances(path: Path) -> Instances:
     """The instances :func:`save_instances` wrote."""
     a = _load_arrays(path)
-    masks = a["masks"].reshape(len(a["ids"]), *a["hw"])
-    return Instances(masks.astype(bool), tuple(str(c) for c in a["classes"]), a["scores"], a["ids"])
+    n, (h, w) = len(a["ids"]), a["hw"]
+    masks = np.unpackbits(a["masks"].reshape(n, h, -1), axis=-1, count=int(w)).astype(bool)
+    return Instances(masks, tuple(str(c) for c in a["classes"]), a["scores"], a["ids"])
 
 
 def save_depth(result: DepthMaps, path: Path) -> None:

@@ -98,3 +98,18 @@ def test_wrong_png_size(tmp_path):
     stage = FileInstances.from_reader(reader, load_pipeline_config().instances)
     with pytest.raises(DatasetError, match="instance PNG is 50x20, the sequence's images are 100x40"):
         stage(0)
+
+
+def test_bincount_and_sort_give_the_same_instances(monkeypatch):
+    # 16-bit labels are counted with np.bincount, others with np.unique's sort: one result.
+    import datagen.stages.instances_files as files
+
+    rng = np.random.default_rng(3)
+    labels = rng.choice([0, 1001, 1002, 2001, 10000, 3001], size=(12, 20)).astype(np.int64)
+    counted = decode_instances(labels, KITTI_MOTS, min_pixels=2)
+    monkeypatch.setattr(files, "BINCOUNT_LIMIT", 0)
+    sorted_ = decode_instances(labels, KITTI_MOTS, min_pixels=2)
+    assert counted.ids.tolist() == sorted_.ids.tolist() == [1001, 1002, 2001]
+    assert counted.classes == sorted_.classes
+    np.testing.assert_array_equal(counted.masks, sorted_.masks)
+    np.testing.assert_array_equal(counted.masks[1], labels == 1002)
