@@ -75,7 +75,7 @@ def load_instances(path: Path) -> Instances:
     """The instances :func:`save_instances` wrote."""
     a = _load_arrays(path)
     n, (h, w) = len(a["ids"]), a["hw"]
-    masks = np.unpackbits(a["masks"].reshape(n, h, -1), axis=-1, count=int(w)).astype(bool)
+    masks = np.unpackbits(a["masks"].reshape(n, h, (int(w) + 7) // 8), axis=-1, count=int(w)).astype(bool)
     return Instances(masks, tuple(str(c) for c in a["classes"]), a["scores"], a["ids"])
 
 
