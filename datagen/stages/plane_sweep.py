@@ -135,7 +135,7 @@ COLUMN_MULTIPLE = 16  # a strip computes the columns its valid pixels need, roun
 
 
 class _Keyframe:
-    """The keyframe's SSIM terms, (3, H + 2 HALO, W) float32 planes each, and their copy per strip.
+    """The keyframe's SSIM terms, (3, H, W) float32 planes each, and their copy per strip (with a halo of rows).
 
     A strip's copy (3, rows + 2 HALO, W) is contiguous per plane, so that any
     column crop of it flattens to one evenly strided (3 n, w) array, which is
@@ -152,12 +152,19 @@ class _Keyframe:
             "sy2_c1": sy * sy + WINDOW**2 * C1,
             "k1": WINDOW * syy + WINDOW**2 * (C1 + C2),
         }
-        # Replicated rows above and below: the halo of the first and last strip.
-        self.terms = {n: np.pad(t, ((0, 0), (HALO, HALO), (0, 0)), mode="edge") for n, t in terms.items()}
+        self.terms = terms
 
     def strip(self, r0: int, r1: int) -> dict[str, np.ndarray]:
-        """Contiguous copies of keyframe rows r0 - HALO .. r1 + HALO - 1, (3, n, W) each."""
-        return {n: np.ascontiguousarray(t[:, r0 : r1 + 2 * HALO]) for n, t in self.terms.items()}
+        """Contiguous copies of keyframe rows r0 - HALO .. r1 + HALO - 1, (3, n, W) each.
+
+        Rows above the first and below the last are replicated edge rows (the
+        halo of the first and last strip).
+        """
+        h = next(iter(self.terms.values())).shape[1]
+        rows = np.clip(np.arange(r0 - HALO, r1 + HALO), 0, h - 1)
+        if rows[0] == r0 - HALO and rows[-1] == r1 + HALO - 1:  # no edge row: one slice copy
+            return {n: np.ascontiguousarray(t[:, r0 - HALO : r1 + HALO]) for n, t in self.terms.items()}
+        return {n: np.take(t, rows, axis=1) for n, t in self.terms.items()}
 
 
 def _flat(x: np.ndarray) -> np.ndarray:
@@ -264,7 +271,7 @@ def ssim_sweep(
     # Rows of a strip no pixel of which a frame sees keep a score of 0 (finite: no NaN spreads later).
     scores = np.zeros((len(frames), n_depths, h, w), np.float32)
     valid = np.stack([sweep_validity(planes, (h, w), radius) for planes in homographies])
-    sources = [np.dstack([f, f[..., :1]]).astype(np.float32) * UINT8_SCALE for f in frames]
+    sources = [_four_channels(f) for f in frames]
     weights = tuple(float(c) for c in channel_weights)
     local = threading.local()
 
@@ -285,6 +292,14 @@ def ssim_sweep(
         for future in [executor.submit(job) for job in jobs]:
             future.result()
     return SweepScores(scores, valid)
+
+
+def _four_channels(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 -> (H, W, 4) float32 in [0, 1] (OpenCV warps 4 channels faster than 3; the 4th is unused)."""
+    out = np.empty((*frame.shape[:2], 4), np.float32)
+    np.multiply(frame, UINT8_SCALE, out=out[..., :3], dtype=np.float32)
+    out[..., 3] = out[..., 0]
+    return out
 
 
 def _sweep_strip(source, planes, terms: dict, rows, span, weights, scratch: _Scratch, out: np.ndarray) -> None:
