@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from concurrent.futures import Executor, ThreadPoolExecutor
 from typing import Sequence, Union
 
@@ -58,6 +59,8 @@ SGBM_MODES = {
     "hh4": cv2.STEREO_SGBM_MODE_HH4,
 }
 Device = Union[str, torch.device]
+_SCORES = threading.local()  # per thread: the scores arrays of its last sweeps by shape (scores_buffer)
+KEPT_SWEEPS = 2  # shapes kept per thread: D_t's sweep and the stereo cost volume's
 
 
 # ------------------------------------------------------------ cost volumes
@@ -69,12 +72,31 @@ def sweep_depths(cost_volume: CostVolumeConfig) -> np.ndarray:
     return 1 / np.linspace(far, near, cost_volume.depth_steps, dtype=np.float32).astype(np.float64)
 
 
+def scores_buffer(shape: tuple[int, ...]) -> np.ndarray:
+    """A float32 array of ``shape`` for a sweep's scores: the same one for every call of this thread and shape.
+
+    A keyframe's scores (2 frames x 32 steps at 256 x 512: 33.5 MB) are above
+    glibc's largest mmap threshold (32 MiB), so a new array is mapped and
+    page-faulted in again for every keyframe, which costs several times the
+    ``fill`` of a reused one. The depth stage reads its sweeps before the
+    next one; its callers keep nothing of them.
+    """
+    if not hasattr(_SCORES, "arrays"):
+        _SCORES.arrays = {}
+    shape = tuple(shape)
+    if shape not in _SCORES.arrays:
+        _SCORES.arrays = {shape: np.empty(shape, np.float32), **_SCORES.arrays}  # the temporal and stereo sweeps
+        _SCORES.arrays = dict(list(_SCORES.arrays.items())[:KEPT_SWEEPS])
+    return _SCORES.arrays[shape]
+
+
 def sweep_frames(
     views: KeyframeViews,
     frames: Sequence[np.ndarray],
     poses: Sequence[np.ndarray],
     cost_volume: CostVolumeConfig,
     executor: Executor | None = None,
+    reuse: bool = False,
 ) -> SweepScores:
     """Plane-sweep scores of the keyframe against ``frames`` (poses camera-to-world), the cost volume's steps.
 
@@ -84,13 +106,17 @@ def sweep_frames(
         poses: their F camera-to-world poses (4, 4).
         cost_volume: the ``cost_volume`` section (steps, range, patch size).
         executor: runs the sweep's strips side by side (same result); None = in this thread.
+        reuse: write the scores into this thread's :func:`scores_buffer` (the
+            next reusing sweep of the thread overwrites them).
 
     Returns:
         :class:`SweepScores`: scores (F, D, H, W), higher is better; valid (F, H, W) bool.
     """
     depths = sweep_depths(cost_volume)
     planes = [plane_homographies(views.intrinsics, views.pose, p, depths, views.hw) for p in poses]
-    return ssim_sweep(views.keyframe, frames, planes, radius=cost_volume.patch_size // 2 + 1, executor=executor)
+    out = scores_buffer((len(frames), len(depths), *views.hw)) if reuse else None
+    radius = cost_volume.patch_size // 2 + 1
+    return ssim_sweep(views.keyframe, frames, planes, radius=radius, executor=executor, out=out)
 
 
 def sweep_volume_depth(
@@ -131,7 +157,7 @@ def temporal_depth(
     """
     if not views.frames:
         raise ValueError(f"frame {views.frame_id}: D_t needs at least one temporal frame")
-    sweep = sweep_frames(views, views.frames, views.frame_poses, cost_volume, executor)
+    sweep = sweep_frames(views, views.frames, views.frame_poses, cost_volume, executor, reuse=True)
     return sweep_volume_depth(views, sweep, cost_volume, classical, classical.temporal_cost)
 
 
@@ -142,7 +168,7 @@ def stereo_cost_volume_depth(
     executor: Executor | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """D_t^S from the stereo cost volume C^S (single frame, so ``weighted`` = plain)."""
-    sweep = sweep_frames(views, [views.stereo], [views.stereo_pose], cost_volume, executor)
+    sweep = sweep_frames(views, [views.stereo], [views.stereo_pose], cost_volume, executor, reuse=True)
     return sweep_volume_depth(views, sweep, cost_volume, classical, "weighted")
 
 

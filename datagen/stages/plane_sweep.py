@@ -246,6 +246,7 @@ def ssim_sweep(
     channel_weights: Sequence[float] = CHANNEL_WEIGHTS,
     strip_rows: int = STRIP_ROWS,
     executor: Executor | None = None,
+    out: np.ndarray | None = None,
 ) -> SweepScores:
     """3x3 SSIM plane-sweep scores of a keyframe against F frames.
 
@@ -259,6 +260,8 @@ def ssim_sweep(
             beyond float rounding).
         executor: runs the strips side by side (OpenCV releases the GIL);
             None = one after the other in this thread. The result is the same.
+        out: a (F, D, H, W) float32 array to hold the scores (overwritten),
+            or None for a new one.
 
     Returns:
         :class:`SweepScores`.
@@ -269,7 +272,14 @@ def ssim_sweep(
     n_depths = len(homographies[0])
     key = _Keyframe(keyframe)
     # Rows of a strip no pixel of which a frame sees keep a score of 0 (finite: no NaN spreads later).
-    scores = np.zeros((len(frames), n_depths, h, w), np.float32)
+    shape = (len(frames), n_depths, h, w)
+    if out is None:
+        scores = np.zeros(shape, np.float32)
+    elif out.shape != shape or out.dtype != np.float32:
+        raise ValueError(f"out must be a float32 array of shape {shape}, got {out.dtype} {out.shape}")
+    else:
+        scores = out
+        scores.fill(0)
     valid = np.stack([sweep_validity(planes, (h, w), radius) for planes in homographies])
     sources = [_four_channels(f) for f in frames]
     weights = tuple(float(c) for c in channel_weights)

@@ -120,3 +120,17 @@ def test_too_small_image_raises():
     tiny = np.zeros((4, 4, 3), np.uint8)
     with pytest.raises(ValueError, match="too small"):
         ssim_sweep(tiny, [tiny], [np.eye(3)[None]])
+
+
+def test_scores_into_a_reused_array_are_the_same():
+    # The depth stage reuses one scores array per thread (datagen.stages.depth_classical.scores_buffer).
+    rng = np.random.default_rng(5)
+    key = rng.integers(0, 255, (20, 30, 3), dtype=np.uint8)
+    frames = [rng.integers(0, 255, (20, 30, 3), dtype=np.uint8) for _ in range(2)]
+    planes = [np.repeat(np.eye(3)[None], 4, axis=0) + 0.01 * i for i in range(2)]
+    fresh = ssim_sweep(key, frames, planes, strip_rows=8)
+    used = np.full((2, 4, 20, 30), np.nan, np.float32)  # whatever the last sweep left there
+    again = ssim_sweep(key, frames, planes, strip_rows=8, out=used)
+    assert again.scores is used and np.array_equal(again.scores, fresh.scores)
+    with pytest.raises(ValueError, match="out must be"):
+        ssim_sweep(key, frames, planes, out=np.zeros((2, 4, 20, 29), np.float32))
