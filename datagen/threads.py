@@ -19,21 +19,27 @@ from typing import Any, Callable, Iterator
 
 
 @contextlib.contextmanager
-def fixed_threads(count: int) -> Iterator[None]:
-    """Run the block with ``count`` torch intra-op and OpenCV threads."""
-    import cv2
-    import torch
+def fixed_threads(count: int, with_torch: bool = True) -> Iterator[None]:
+    """Run the block with ``count`` torch intra-op and OpenCV threads (OpenCV's only for ``with_torch`` False).
 
-    saved_torch, saved_cv = torch.get_num_threads(), cv2.getNumThreads()
+    ``with_torch`` False is for blocks that use no torch (the classical depth
+    stage): setting torch's count would import it, seconds in a fresh worker.
+    """
+    import cv2
+
+    torch = None
+    if with_torch:
+        import torch
+    saved_torch, saved_cv = torch.get_num_threads() if torch else None, cv2.getNumThreads()
     # Changing the count resizes the thread pools; skip it when already right.
-    if saved_torch != count:
+    if torch and saved_torch != count:
         torch.set_num_threads(count)
     if saved_cv != count:
         cv2.setNumThreads(count)
     try:
         yield
     finally:
-        if torch.get_num_threads() != saved_torch:
+        if torch and torch.get_num_threads() != saved_torch:
             torch.set_num_threads(saved_torch)
         if cv2.getNumThreads() != saved_cv:
             cv2.setNumThreads(saved_cv)

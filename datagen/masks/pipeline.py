@@ -268,19 +268,24 @@ def compute_instances(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -
     raise ValueError(f"unknown instances.backend {cfg.instances.backend!r}")
 
 
-@run_threads
 def compute_depth(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> DepthMaps:
-    """D_t and D_t^S of the keyframe (classical or monorec backend)."""
+    """D_t and D_t^S of the keyframe (classical or monorec backend), with ``workflow.threads``.
+
+    The classical backend is OpenCV and numpy: only OpenCV's thread count is
+    set, so that a worker's first depth task does not import torch.
+    """
     cfg = ctx.config
     views = read_views(sequence_reader(ctx, sequence), frame_id, cfg)
     if cfg.depth.backend == "classical":
         from datagen.stages.depth_classical import classical_depth
 
-        return classical_depth(views, cfg.cost_volume, cfg.depth.classical, ctx.device)
+        with fixed_threads(cfg.workflow.threads, with_torch=False):
+            return classical_depth(views, cfg.cost_volume, cfg.depth.classical, ctx.device)
     if cfg.depth.backend == "monorec":
         from datagen.stages.depth_monorec import monorec_depth
 
-        return monorec_depth(views, depth_model(ctx))
+        with fixed_threads(cfg.workflow.threads):
+            return monorec_depth(views, depth_model(ctx))
     raise ValueError(f"unknown depth.backend {cfg.depth.backend!r}")
 
 

@@ -37,11 +37,10 @@ import functools
 import math
 import threading
 from concurrent.futures import Executor, ThreadPoolExecutor
-from typing import Sequence, Union
+from typing import TYPE_CHECKING, Sequence, Union
 
 import cv2
 import numpy as np
-import torch
 
 from datagen.config import ClassicalDepthConfig, SGBMConfig
 from datagen.stages.plane_sweep import SweepScores, plane_homographies, ssim_sweep
@@ -49,6 +48,9 @@ from datagen.stages.sweep_depth import aggregated_volume, best_step
 from datagen.stages.types import DepthMaps
 from datagen.stages.views import UINT8_MAX, KeyframeViews
 from monorec import CostVolumeConfig
+
+if TYPE_CHECKING:
+    import torch
 
 SGBM_DISPARITY_SCALE = 16.0  # OpenCV returns fixed-point disparities * 16
 DISPARITY_MULTIPLE = 16  # numDisparities must be a multiple of this
@@ -58,7 +60,7 @@ SGBM_MODES = {
     "hh": cv2.STEREO_SGBM_MODE_HH,
     "hh4": cv2.STEREO_SGBM_MODE_HH4,
 }
-Device = Union[str, torch.device]
+Device = Union[str, "torch.device"]  # ignored: the backend is OpenCV on the CPU (no torch import)
 _SCORES = threading.local()  # per thread: the scores arrays of its last sweeps by shape (scores_buffer)
 KEPT_SWEEPS = 2  # shapes kept per thread: D_t's sweep and the stereo cost volume's
 

@@ -13,14 +13,16 @@ the perceptual errors' [0, 1]) and the poses as batched tensors.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Union
+from typing import TYPE_CHECKING, Union
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:
+    import torch
 
 UINT8_MAX = 255.0
 NETWORK_SHIFT = 0.5  # docs/design.md: the network takes uint8/255 - 0.5
-Device = Union[str, torch.device]
+Device = Union[str, "torch.device"]
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,8 @@ def network_image(image: np.ndarray, device: Device = "cpu") -> torch.Tensor:
 
 def unit_image(image: np.ndarray, device: Device = "cpu") -> torch.Tensor:
     """(H, W, 3) uint8 -> (1, 3, H, W) float32 in [0, 1] (perceptual errors)."""
+    import torch  # here: the classical depth stage reads KeyframeViews without torch (seconds to import)
+
     # A copy: reader arrays may be read-only views, which torch refuses to wrap.
     t = torch.from_numpy(np.array(image, dtype=np.uint8, copy=True)).to(device)
     return t.permute(2, 0, 1).unsqueeze(0).float().div_(UINT8_MAX)
@@ -96,4 +100,6 @@ def unit_image(image: np.ndarray, device: Device = "cpu") -> torch.Tensor:
 
 def matrix(m: np.ndarray, device: Device = "cpu") -> torch.Tensor:
     """(4, 4) numpy -> (1, 4, 4) float32 tensor."""
+    import torch
+
     return torch.as_tensor(np.asarray(m, np.float32), device=device).unsqueeze(0)
