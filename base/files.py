@@ -27,8 +27,10 @@ PathLike = Union[str, "os.PathLike[str]"]
 TEMP_TAG = ".tmp"
 RANDOM_HEX = 12  # hex digits of randomness in a temporary name
 HASH_BLOCK = 1 << 22  # bytes read at a time when hashing a file
-# ".<final name>.<pid><random>.tmp" plus the final name's suffix (np.savez and h5py want theirs).
-TEMP_FILE = re.compile(r"^\..+\.tmp(\.[A-Za-z0-9]+)?$")
+# ".<final name>.<pid><random>.tmp" plus the final name's suffix (np.savez and h5py want theirs); also the older
+# ".<final name>.<pid>.<hex>.tmp" and the engine's ".<final name>.partial.tmp<suffix>"
+# (workflows.cache.partial_path). Only these: a user's ".notes.tmp" is not the project's and is never deleted.
+TEMP_FILE = re.compile(r"^\..+(\.[0-9]*\.?[0-9a-f]{8,}|\.partial)\.tmp(\.[A-Za-z0-9]+)?$")
 
 
 def temp_path_for(final: PathLike, suffix: Optional[str] = None) -> Path:
@@ -128,13 +130,25 @@ def sha256_file(path: PathLike) -> str:
     return digest.hexdigest()
 
 
-def remove_temp_files(*roots: PathLike) -> int:
-    """Delete the hidden temporary files of killed writers under ``roots``; return how many."""
+def remove_temp_files(*roots: PathLike, recursive: bool = True) -> int:
+    """Delete the hidden temporary files of killed writers (names :data:`TEMP_FILE` matches) in ``roots``.
+
+    Args:
+        roots: folders to clear; missing ones are skipped. Symlinked folders
+            below a root are not entered.
+        recursive: also clear every folder below each root (False: the
+            roots' own files only, for a folder that also holds a user's).
+
+    Returns:
+        How many files were deleted.
+    """
     removed = 0
     for root in roots:
         if not Path(root).is_dir():
             continue
-        for folder, _, names in os.walk(root):
+        for folder, subfolders, names in os.walk(root):
+            if not recursive:
+                subfolders.clear()
             for name in names:
                 if TEMP_FILE.match(name):
                     with contextlib.suppress(FileNotFoundError):

@@ -36,6 +36,10 @@ class RunOptions:
         fail_fast: stop at the first failure.
         force: stages to recompute, with everything downstream of them.
         progress: draw progress (bars on a TTY, log lines otherwise).
+        temp_dirs: the folders besides the work dir cleared (recursively) of
+            killed writers' temporary files at the start; None = all of
+            ``out_dir``. A command whose output folder also holds a user's
+            files (a dataset root) names only the folders it owns, or none.
     """
 
     work_dir: Optional[Path] = None
@@ -44,6 +48,7 @@ class RunOptions:
     fail_fast: bool = False
     force: tuple[str, ...] = ()
     progress: bool = True
+    temp_dirs: Optional[tuple[Path, ...]] = None
 
 
 @dataclass(frozen=True)
@@ -166,7 +171,8 @@ class _Run:
     def execute(self, cluster: ClusterOptions) -> RunReport:
         """Clear leftovers, build the graph, run it (and the repair round) on the cluster; the run's report."""
         self.started = time.time()
-        self.removed = remove_temp_files(self.work_dir, Path(self.context.out_dir))
+        temp_dirs = (Path(self.context.out_dir),) if self.options.temp_dirs is None else self.options.temp_dirs
+        self.removed = remove_temp_files(self.work_dir, *temp_dirs)
         graph = self._graph(self.options.force, self.hooks.check_cached)
         _say(self.stream, _graph_line(graph, self.work_dir, self.removed))
         self._prepare(graph)

@@ -1,9 +1,10 @@
-"""Exclusive folder locks that name their holder and die with it.
+"""Folder locks (exclusive for writers, shared for readers) that name their holder and die with it.
 
 :func:`exclusive_lock` takes a ``flock`` on a lock file and writes who holds
 it (pid, host, command line) into the file, so a second command that finds
 the lock taken can say who has it. The kernel releases a ``flock`` when its
-process dies, so a killed command never leaves a stale lock.
+process dies, so a killed command never leaves a stale lock. :func:`shared_lock`
+is the readers' lock on the same file: readers together, never beside a writer.
 :func:`folder_lock` holds ``FOLDER/.lock`` that way: the engine's
 work-directory lock (:func:`workflows.cache.work_dir_lock`) and the folder
 locks of the commands that write into one (``datagen``'s output folder and
@@ -47,20 +48,53 @@ def exclusive_lock(path: Path, busy: Callable[[str], Exception]) -> Iterator[Pat
     Args:
         path: the lock file.
         busy: builds the exception to raise when another live process holds
-            it, from the holder's description (what it wrote into the file).
+            it (exclusive or shared), from the holder's description (what it
+            wrote into the file).
 
     Raises:
         Exception: ``busy(holder)`` when the lock is taken.
     """
+    with _flock(path, busy, fcntl.LOCK_EX) as held:
+        yield held
+
+
+@contextlib.contextmanager
+def shared_lock(path: Path, busy: Callable[[str], Exception]) -> Iterator[Path]:
+    """Hold a shared (reader) lock on the file ``path`` for the block: readers together, no writer meanwhile.
+
+    A writer's :func:`exclusive_lock` on the same file is refused while any
+    reader holds it, and a reader is refused while a writer does. A lock
+    file that cannot be created (a read-only folder nobody of this user
+    writes into) is opened read-only; without one, the block runs unlocked.
+
+    Raises:
+        Exception: ``busy(holder)`` when a writer holds the lock.
+    """
+    with _flock(path, busy, fcntl.LOCK_SH) as held:
+        yield held
+
+
+@contextlib.contextmanager
+def _flock(path: Path, busy: Callable[[str], Exception], kind: int) -> Iterator[Path]:
+    """Hold a ``flock`` of ``kind`` (``LOCK_EX`` or ``LOCK_SH``) on ``path`` and write who holds it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as handle:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = open(path, "a+")
+    except OSError:
+        if kind != fcntl.LOCK_SH:
+            raise
+        if not path.is_file():  # a read-only folder without a lock file: no writer of ours can lock it either
+            yield path
+            return
+        handle = open(path)  # a shared lock needs no write access
+    with handle:
         try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(handle.fileno(), kind | fcntl.LOCK_NB)
         except BlockingIOError:
             raise busy(read_holder(path) or "holder unknown") from None
         try:
-            with contextlib.suppress(OSError):  # who holds it is for messages only
+            with contextlib.suppress(OSError):  # who holds it is for messages only (readers: the last one)
                 handle.seek(0)
                 handle.truncate()
                 handle.write(holder_text() + "\n")
@@ -71,7 +105,9 @@ def exclusive_lock(path: Path, busy: Callable[[str], Exception]) -> Iterator[Pat
 
 
 @contextlib.contextmanager
-def folder_lock(folder: Union[str, Path], busy: Optional[Callable[[str, Path], Exception]] = None) -> Iterator[Path]:
+def folder_lock(
+    folder: Union[str, Path], busy: Optional[Callable[[str, Path], Exception]] = None, shared: bool = False
+) -> Iterator[Path]:
     """Hold ``FOLDER/.lock`` (created with its folders) for the block: one command at a time uses ``folder``.
 
     Args:
@@ -79,6 +115,8 @@ def folder_lock(folder: Union[str, Path], busy: Optional[Callable[[str, Path], E
         busy: ``busy(holder, lock_file) -> exception`` to raise when another
             live process holds the lock; by default a :class:`WorkDirBusy`
             that names the folder, the holder and the lock file.
+        shared: take the reader's lock (:func:`shared_lock`): any number of
+            readers at once, never beside the writer's exclusive one.
 
     Yields:
         The lock file's path.
@@ -96,5 +134,6 @@ def folder_lock(folder: Union[str, Path], busy: Optional[Callable[[str, Path], E
         )
 
     make = busy or default_busy
-    with exclusive_lock(path, lambda holder: make(holder, path)) as held:
+    take = shared_lock if shared else exclusive_lock
+    with take(path, lambda holder: make(holder, path)) as held:
         yield held

@@ -1,10 +1,11 @@
 """``datagen build-shards``: pack training samples into HDF5 shards (docs/shards.md).
 
 Checks everything first (config, sequence names, dataset metadata and image
-headers, depth-PNG headers, masks, cluster flags: exit code 2, nothing
-written), then runs one workflow-engine task per shard
-(:mod:`datagen.shards.build`): in this process with ``--workers 0``, else
-on dask. Shards that still fail after their retries are listed, with the
+headers, depth-PNG headers, masks against their folder's record, cluster
+flags: exit code 2, nothing written), then runs one workflow-engine task per
+shard (:mod:`datagen.shards.build`): in this process with ``--workers 0``,
+else on dask. It holds the mask folder's shared lock from the checks until
+the manifest is written (a build-masks writing there: exit code 2). Shards that still fail after their retries are listed, with the
 reason (a file that fails to decode, ``[Errno 28] No space left on device``
 naming the shard), and the exit code is 1; the finished shards stay for the
 rerun. Exit 130 on Ctrl-C.
@@ -19,6 +20,7 @@ from pathlib import Path
 from base import EXIT_FAILED, CommandError, describe_os_error
 from datagen.cli.common import add_config_options, add_dataset_options, config_from_args
 from datagen.shards import BuildSummary, ShardBuildError, plan_build, run_plan
+from datagen.shards.masks import reading_masks
 from datagen.shards.pipeline import STAGE
 from workflows import REPORT_NAME, add_cluster_options, cluster_from_args
 
@@ -62,16 +64,17 @@ def run(args: argparse.Namespace) -> int:
     unknown = [stage for stage in args.force if stage != SHARD_STAGE]
     if unknown:
         raise CommandError(f"--force {unknown[0]}: build-shards has one stage, '{SHARD_STAGE}' (rebuild every shard)")
-    plan = plan_build(args.dataset, args.sequences, cfg, args.out, masks)
-    cluster = cluster_from_args(args, device="cpu")  # packing shards is CPU and disk work; bad flags: exit code 2
-    try:
-        summary = run_plan(plan, cluster, force=SHARD_STAGE in args.force, fail_fast=args.fail_fast)
-    except ShardBuildError as exc:
-        print(format_failures(exc, plan.out), file=sys.stderr)
-        return EXIT_FAILED
-    except OSError as exc:  # the folder, its lock, the run report or the manifest (e.g. a full disk)
-        print(f"error: cannot write {describe_os_error(exc)}; nothing was lost: rerun to resume", file=sys.stderr)
-        return EXIT_FAILED
+    with reading_masks(masks):  # the masks' shared lock: a build-masks writing into them is refused (exit code 2)
+        plan = plan_build(args.dataset, args.sequences, cfg, args.out, masks)
+        cluster = cluster_from_args(args, device="cpu")  # packing shards is CPU and disk work; bad flags: exit code 2
+        try:
+            summary = run_plan(plan, cluster, force=SHARD_STAGE in args.force, fail_fast=args.fail_fast)
+        except ShardBuildError as exc:
+            print(format_failures(exc, plan.out), file=sys.stderr)
+            return EXIT_FAILED
+        except OSError as exc:  # the folder, its lock, the run report or the manifest (e.g. a full disk)
+            print(f"error: cannot write {describe_os_error(exc)}; nothing was lost: rerun to resume", file=sys.stderr)
+            return EXIT_FAILED
     print(format_summary(summary))
     return 0
 

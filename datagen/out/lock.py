@@ -6,7 +6,9 @@ build-masks``, and the commands that add files beside the masks) holds
 cache, so two commands with different ``workflow.work_dir`` cannot share
 one OUT either. It is the engine's folder lock (:func:`workflows.locks.folder_lock`, a ``flock``):
 the kernel drops it when its process dies, so a killed command never blocks
-the next one, and the file says who holds it. Its name is the engine's;
+the next one, and the file says who holds it. ``build-shards`` holds it
+shared while it reads the masks: it never packs masks a build-masks is
+rewriting, and a build-masks meanwhile is refused. Its name is the engine's;
 :func:`datagen.out.names.lock_path` says where it is.
 """
 
@@ -24,25 +26,33 @@ class OutputFolderBusy(WorkDirBusy):
 
 
 @contextlib.contextmanager
-def hold_out_lock(out: Path) -> Iterator[Path]:
+def hold_out_lock(out: Path, shared: bool = False) -> Iterator[Path]:
     """Hold the lock on the output folder ``out`` (created if needed) for the block.
 
     Args:
         out: the output folder.
+        shared: the readers' lock (``build-shards`` reading the masks): any
+            number of readers together, never while a command writes into OUT.
 
     Yields:
         The lock file's path.
 
     Raises:
-        OutputFolderBusy: another command holds it; the message names the
-            lock file and the holder (pid, host, command line).
+        OutputFolderBusy: another command holds it (a writer, or with
+            ``shared`` False also a reader); the message names the lock
+            file and the holder (pid, host, command line).
     """
 
     def busy(holder: str, lock: Path) -> OutputFolderBusy:
+        if shared:
+            return OutputFolderBusy(
+                f"mask folder {Path(out)} is being written by another running command ({holder}; it holds {lock}): "
+                "wait for it to finish, then run this again"
+            )
         return OutputFolderBusy(
             f"output folder {Path(out)} is in use by another running command ({holder}; it holds {lock}); "
             "wait for it or use another --out"
         )
 
-    with folder_lock(out, busy) as held:
+    with folder_lock(out, busy, shared=shared) as held:
         yield held

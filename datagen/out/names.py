@@ -23,7 +23,8 @@ The first two are exactly what the official MonoRec loader
 ``.lock`` and ``.work`` are the engine's names (its folder lock,
 :func:`workflows.folder_lock`, and its default stage cache): ``.lock`` is
 spelled here too so that OUT's layout is in one place
-(tests/datagen/out/test_lock.py checks that the two agree).
+(tests/datagen/out/test_lock.py checks that the two agree), and ``.work`` as
+well (tests/datagen/out/test_owned.py checks it).
 
 This module is the only place these names are spelled (tests/test_architecture.py
 checks); everything else asks it for a path.
@@ -49,6 +50,7 @@ REPORT_PAGE_NAME = "report.html"
 CLOUD_RECORD_NAME = "pointcloud.json"
 EVALUATION_NAME = "evaluation.json"
 LOCK_NAME = ".lock"  # workflows.folder_lock's file name
+WORK_DIR_NAME = ".work"  # the engine's default stage cache, workflows.cache.DEFAULT_WORK_DIR
 
 PathLike = Union[str, Path]
 
@@ -151,3 +153,8 @@ def evaluation_path(out: PathLike) -> Path:
 def lock_path(out: PathLike) -> Path:
     """``OUT/.lock``."""
     return Path(out) / LOCK_NAME
+
+
+def work_dir_path(out: PathLike) -> Path:
+    """``OUT/.work``: the stage cache when ``workflow.work_dir`` is not set."""
+    return Path(out) / WORK_DIR_NAME

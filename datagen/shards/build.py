@@ -12,7 +12,8 @@ since the last run is not even opened; one that changed is checked and kept
 when it is still valid for the plan (:mod:`datagen.shards.shard_task`), and
 written again otherwise. The manifest is removed when a build starts and
 written when every shard is in place, so a folder with a manifest is always
-complete. A build holds a lock on its folder (``OUT/.lock``).
+complete. A build holds a lock on its folder (``OUT/.lock``), and the
+shared lock of the mask folder while it reads it (:func:`datagen.shards.masks.reading_masks`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from datagen.out.names import INDEX_MASK_FILE, index_mask_path
 from datagen.run_resources import run_context
 from datagen.shards.layout import ShardLayout
 from datagen.shards.manifest import SampleRecord, build_manifest, write_manifest
+from datagen.shards.masks import reading_masks
 from datagen.shards.pipeline import STAGE, shard_specs, unit_plan
 from datagen.shards.plan import BuildPlan, ShardBuild, plan_build
 from datagen.shards.shard_task import ShardResult, load_result
@@ -90,13 +92,15 @@ def build_shards(
         stream: where the engine reports progress (stderr by default).
 
     Raises:
-        DatasetError: bad input (nothing written).
+        DatasetError: bad input, or masks their folder's record does not vouch for (nothing written).
+        datagen.out.lock.OutputFolderBusy: a build-masks is writing into ``masks``.
         ShardBuildError: some shards failed (the others stay for a resume).
         OSError: the folder, its lock, the run report or the manifest cannot be written.
     """
     start = time.monotonic()
-    plan = plan_build(dataset, sequences, config, out, masks)
-    return run_plan(plan, cluster, stream=stream, start=start)
+    with reading_masks(masks):  # no build-masks writes into the masks from the plan to the manifest
+        plan = plan_build(dataset, sequences, config, out, masks)
+        return run_plan(plan, cluster, stream=stream, start=start)
 
 
 def run_plan(

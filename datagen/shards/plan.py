@@ -28,7 +28,7 @@ from datagen.out.names import ignore_path, index_mask_path, mask_path
 from datagen.readers import SequenceReader, open_sequences
 from datagen.readers.depth_targets import check_depth_png_header
 from datagen.shards.layout import ShardLayout
-from datagen.shards.masks import check_masks_exist, has_ignore_masks
+from datagen.shards.masks import check_masks_exist, check_recorded, has_ignore_masks
 from datagen.shards.samples import SampleKey, plan_samples, sample_inputs
 from monorec import frame_offsets
 from monorec import shard_format as contract
@@ -130,8 +130,9 @@ def plan_build(
     Raises:
         DatasetError: a bad dataset or sequence name, no samples, mixed stereo
             and monocular sequences, a depth PNG that is not 16-bit (or, TUM
-            RGB-D, not of the images' size), or a missing mask (naming the
-            first missing file).
+            RGB-D, not of the images' size), a missing mask (naming the
+            first missing file), or masks that the mask folder's record does
+            not vouch for (:func:`datagen.shards.masks.check_recorded`).
     """
     data = config.data
     dataset = Path(dataset).resolve()
@@ -154,6 +155,8 @@ def plan_build(
         masks = Path(masks).resolve()
         check_masks_exist(masks, ((s.sequence, s.frame_id) for s in samples))
     ignore = masks is not None and has_ignore_masks(masks, ((s.sequence, s.frame_id) for s in samples))
+    if masks is not None:  # what the record vouches for, under one config (hold reading_masks(masks) meanwhile)
+        check_recorded(masks, [(s.sequence, s.frame_id) for s in samples], ignore)
     by_name = {r.name: r for r in readers}
     _check_depth_headers(by_name, samples)
     layout = ShardLayout(

@@ -12,8 +12,11 @@ from PIL import Image
 
 from helpers.fakes import write_kitti
 
+from datagen.out.record import OutputRecord, file_entry, relative_name
+
 LIDAR_SCALE = 256.0
 DENSITY = 0.3  # fraction of source pixels with a depth value
+FAKE_CONFIG_HASH = "fake0config0hash"  # the config hash write_masks records its masks under
 
 
 def write_depth(
@@ -36,13 +39,26 @@ def write_depth(
 
 
 def write_masks(
-    root: Path, seq: str, frames: Iterable[int], hw=(32, 64), moving=(), seed: int = 2, index_mask: bool = True
+    root: Path,
+    seq: str,
+    frames: Iterable[int],
+    hw=(32, 64),
+    moving=(),
+    seed: int = 2,
+    index_mask: bool = True,
+    config_hash: Optional[str] = FAKE_CONFIG_HASH,
 ) -> Path:
-    """Masks in the official layout: a block of moving pixels for frames in ``moving``."""
+    """Masks in the official layout: a block of moving pixels for frames in ``moving``.
+
+    Like a ``build-masks`` run, the files are entries of ``root/record.json``
+    (added to what it holds), written by the run of ``config_hash``; None
+    writes no record (masks of some other tool).
+    """
     rng = np.random.default_rng(seed)
     d = root / "sequences" / seq / "mvobj_mask"
     d.mkdir(parents=True, exist_ok=True)
     flags = {}
+    written = {}
     for f in frames:
         m = np.zeros(hw, bool)
         if f in moving:
@@ -50,8 +66,16 @@ def write_masks(
             m[y : y + hw[0] // 4, x : x + hw[1] // 4] = True
         np.save(d / f"{f:06d}.npy", m)
         flags[str(int(f))] = bool(m.any())
+        written[("export", seq, int(f))] = d / f"{f:06d}.npy"
     if index_mask:
         (root / "sequences" / seq / "index_mask.json").write_text(json.dumps(flags))
+        written[("index", seq, None)] = root / "sequences" / seq / "index_mask.json"
+    if config_hash is not None:
+        record = OutputRecord.load(root)
+        for owner, path in written.items():
+            record.put(owner, {relative_name(root, path): file_entry(path.read_bytes())}, config_hash)
+        record.config_hash = config_hash
+        record.save()
     return root
 
 
