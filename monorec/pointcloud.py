@@ -23,6 +23,7 @@ numpy arrays for the writer (:mod:`monorec.ply`).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Iterator, Optional, Sequence
@@ -72,6 +73,10 @@ class CloudOptions:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        for name in ("min_depth", "max_depth", "voxel", "drop"):  # inf or nan would reach the strict JSON records
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value}")
         if not 0 <= self.min_depth <= self.max_depth:
             raise ValueError(f"need 0 <= min_depth <= max_depth, got {self.min_depth} and {self.max_depth}")
         if self.mask_dilate < 0:

@@ -10,7 +10,9 @@ OUT is checked against its record (``OUT/record.json``,
 another config or of a failed run are rewritten. A frame whose stage raises
 is reported with frame, stage and error, the other frames complete, and the
 exit code is 1; so is an OS error while writing (a full disk), with the
-path and errno.
+path and errno. Only OUT's own folders are written into, cleared and
+searched (:mod:`datagen.out.owned`): one that is a symlink is exit code 2,
+and files there that the record does not list are kept and reported.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from datagen.masks.output_book import REPORT_OWNER, OutputBook
 from datagen.masks.pipeline import STAGES, mask_specs, plan_frames
 from datagen.out import names
 from datagen.out.lock import hold_out_lock
+from datagen.out.owned import check_not_symlinked, describe_strays, remove_own_temp_files
 from datagen.out.summary import FrameProblem, RunSummary
 from datagen.readers import open_sequences
 from datagen.readers.names import check_sequence_name
@@ -138,15 +141,19 @@ def run(args: argparse.Namespace) -> int:
     # Workers get absolute paths: they may not share this process's working directory.
     context = run_context(Path(args.dataset).absolute(), [r.name for r in readers], cfg, out.absolute(), device)
     options = run_options_from_args(args, cfg.workflow.retries, cfg.workflow.work_dir)
-    options = dataclasses.replace(options, report_path=names.run_report_path(out.absolute()))  # OUT names its files
+    # OUT names its files; it clears its own folders of temporary files (the engine only its work dir).
+    options = dataclasses.replace(options, report_path=names.run_report_path(out.absolute()), temp_dirs=())
     specs = mask_specs(cfg)
     check_options(specs, options)  # an unknown --force stage: exit code 2 before OUT is created
+    sequences = [r.name for r in readers]
+    check_not_symlinked(out, sequences, options.work_dir or names.work_dir_path(out))  # exit code 2, nothing written
     for problem in skipped:
         print(f"skipped: sequence {problem.sequence}, frame {problem.frame_id}: {problem.error}", file=sys.stderr)
     started = time.time()
     done: dict = {}
     try:
         with hold_out_lock(out):
+            remove_own_temp_files(out, sequences)  # only in OUT's own folders: a dataset root keeps its *.tmp
             book = OutputBook(out, config_hash(cfg), verify=args.verify)
 
             def finish(report) -> None:
@@ -199,6 +206,8 @@ def run_summary(report, plan: RunPlan, skipped, cfg, device: str, book: OutputBo
         outputs_removed=len(book.removed),
         cache_entries_repaired=len(report.repaired),
     )
+    if book.strays:  # only then: the summary of a clean folder keeps its bytes
+        summary.info["stray_files"] = book.strays
     return summary
 
 
@@ -219,6 +228,8 @@ def format_summary(summary: RunSummary, out: Path, book: OutputBook) -> str:
         f"{book.check.checked} output tasks checked, "
         f"{info['outputs_rewritten']} rewritten, {info['outputs_removed']} stale files removed)",
     ]
+    if info.get("stray_files"):
+        lines.append(f"strays        {describe_strays(info['stray_files'])}")
     if info["cache_entries_repaired"]:
         lines.append(
             f"repaired      {info['cache_entries_repaired']} corrupt cache entries recomputed ({names.RUN_REPORT_NAME})"

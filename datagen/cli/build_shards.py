@@ -5,10 +5,11 @@ headers, depth-PNG headers, masks against their folder's record, cluster
 flags: exit code 2, nothing written), then runs one workflow-engine task per
 shard (:mod:`datagen.shards.build`): in this process with ``--workers 0``,
 else on dask. It holds the mask folder's shared lock from the checks until
-the manifest is written (a build-masks writing there: exit code 2). Shards that still fail after their retries are listed, with the
-reason (a file that fails to decode, ``[Errno 28] No space left on device``
-naming the shard), and the exit code is 1; the finished shards stay for the
-rerun. Exit 130 on Ctrl-C.
+the manifest is written (a build-masks writing there: exit code 2). Shards
+that still fail after their retries are listed, with the reason (a file that
+fails to decode, ``[Errno 28] No space left on device`` naming the shard),
+and the exit code is 1; the finished shards stay for the rerun. Exit 130 on
+Ctrl-C.
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ from base import CommandError
 from datagen.cli.common import SequenceNames
 from datagen.masks.evaluation import GroundTruthError, evaluate_masks, format_table
 from datagen.out.evaluation_file import write_evaluation
+from datagen.out.names import EVALUATION_NAME
+from datagen.out.owned import check_output_path
+from datagen.out.record import OutputRecord
 from datagen.readers.sequence_sets import describe_sequence_sets
 
 
@@ -51,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
     Raises:
         CommandError: the ground truth or the predictions cannot be read.
     """
+    if args.json is not None:  # before any work: never over one of OUT's own files (evaluation.json is this format)
+        check_output_path(args.pred, args.json, "--json", OutputRecord.load(args.pred).files, allowed=[EVALUATION_NAME])
     try:
         result = evaluate_masks(args.pred, args.gt, args.sequences, args.min_pixels)
     except (GroundTruthError, FileNotFoundError, ValueError) as exc:

@@ -5,7 +5,10 @@ stage cache is found wherever ``workflow.work_dir`` put it; ``--config`` and
 ``--set`` are needed only for a folder without that record and must then
 give the run's config hash. The command holds OUT's lock, writes the PLY
 atomically, records what it wrote in ``OUT/pointcloud.json`` and refreshes
-``OUT/report.html`` so that the report shows the preview.
+``OUT/report.html`` so that the report shows the preview. It fuses only the
+masks OUT's record lists as written by the run's config (other files in
+``mvobj_mask/`` are named and left out), and refuses an ``--out`` or
+``--preview`` over one of OUT's own files (exit code 2).
 """
 
 from __future__ import annotations
@@ -22,13 +25,17 @@ from datagen.cloud.static_depth import StaticDepth, StaticDepthError
 from datagen.config import PipelineConfig
 from datagen.out.cloud_record import write_cloud_record
 from datagen.out.lock import hold_out_lock
+from datagen.out.mask_files import recorded_masks
 from datagen.out.names import SUMMARY_NAME, run_config_path
-from datagen.out.record import record_written
+from datagen.out.owned import check_output_path, describe_strays, stray_files
+from datagen.out.record import OutputRecord, record_written
 from datagen.out.run_config import recorded_config
 from datagen.out.summary import read_summary
 from datagen.readers import open_sequences
 from datagen.report.writer import write_report
 from monorec import add_cloud_options, cloud_lines, cloud_options_from_args, fuse_cloud, write_cloud_preview
+
+CLOUD_STAGE = "pointcloud"  # the owner of what the command records in OUT
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -78,6 +85,27 @@ def run_config(args: argparse.Namespace) -> PipelineConfig:
     return cfg
 
 
+def trusted_frames(args: argparse.Namespace, sequence: str, cfg: PipelineConfig) -> tuple[list[int], str]:
+    """The frames whose masks OUT's record vouches for, and the config hash of the run that wrote them.
+
+    The run is the last ``build-masks`` into OUT (the record's config hash;
+    the given config's without a record). Also checks the output paths and
+    names the stray files.
+
+    Raises:
+        CommandError: ``--out`` or ``--preview`` is one of OUT's own files, or a folder (exit code 2).
+    """
+    record = OutputRecord.load(args.masks)
+    for option, path in (("--out", args.out), ("--preview", args.preview)):
+        if path is not None:
+            check_output_path(args.masks, path, option, record.files, own_stage=CLOUD_STAGE)
+    strays = stray_files(args.masks, record.files)
+    if strays:
+        print(f"note: {describe_strays(strays)}", file=sys.stderr)
+    run_hash = record.config_hash or config_hash(cfg)
+    return list(recorded_masks(args.masks, sequence, record.files, run_hash)), run_hash
+
+
 def run(args: argparse.Namespace) -> int:
     """Fuse the cloud; exit code 0 (bad input: CommandError, exit code 2)."""
     if len(args.sequences) != 1:
@@ -90,8 +118,9 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     (reader,) = open_sequences(args.dataset, args.sequences, cfg.data)
     with hold_out_lock(args.masks):
+        trusted, run_hash = trusted_frames(args, reader.name, cfg)
         try:
-            frames = cloud_frames(args.masks, reader.name, args.frames, args.every)
+            frames = cloud_frames(args.masks, reader.name, args.frames, args.every, only=trusted)
             depth = StaticDepth(args.dataset, reader, frames, cfg, args.masks, device)
             if depth.missing:
                 print(
@@ -104,10 +133,8 @@ def run(args: argparse.Namespace) -> int:
         except (CloudError, StaticDepthError) as exc:
             raise CommandError(str(exc)) from None
         write_cloud_preview(result, args.out, args.preview)
-        cloud_json = write_cloud_record(
-            args.masks, result, depth.counts, options, args.out, args.preview, config_hash(cfg)
-        )
+        cloud_json = write_cloud_record(args.masks, result, depth.counts, options, args.out, args.preview, run_hash)
         report = write_report(args.masks)
-        record_written(args.masks, "pointcloud", [cloud_json, args.out, report])
+        record_written(args.masks, CLOUD_STAGE, [cloud_json, args.out, report])
     print("\n".join(cloud_lines(result, args.out, args.preview, source, per_frame=True) + [f"report        {report}"]))
     return 0

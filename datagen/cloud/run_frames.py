@@ -12,7 +12,7 @@ the points go straight to the file.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Iterator, Optional
+from typing import Any, Collection, Iterator, Optional
 
 import numpy as np
 import torch
@@ -27,9 +27,22 @@ class CloudError(ValueError):
 
 
 def cloud_frames(
-    out: Path, sequence: str, frame_range: Optional[tuple[int, int]] = None, every: int = 1
+    out: Path,
+    sequence: str,
+    frame_range: Optional[tuple[int, int]] = None,
+    every: int = 1,
+    only: Optional[Collection[int]] = None,
 ) -> tuple[int, ...]:
     """The keyframes of the run in ``out`` to fuse: those with a mask, in ``frame_range``, every ``every``-th.
+
+    Args:
+        out: the ``build-masks`` output folder.
+        sequence: the sequence.
+        frame_range: first and last frame id (None: all).
+        every: keep every ``every``-th frame.
+        only: the frames whose masks OUT's record vouches for
+            (:func:`datagen.out.mask_files.recorded_masks`); other mask files
+            are strays and left out. None: every mask file.
 
     Raises:
         CloudError: none is left, or ``every`` < 1.
@@ -38,6 +51,13 @@ def cloud_frames(
     if not found:
         folder = names.mask_dir(out, sequence)
         raise CloudError(f"{folder}: no masks of sequence {sequence} (run build-masks into {out} first)")
+    if only is not None:
+        found = [f for f in found if f in set(only)]
+        if not found:
+            raise CloudError(
+                f"{names.mask_dir(out, sequence)}: no mask of sequence {sequence} is in {names.record_path(out)} "
+                "as written by the run's config (rerun build-masks into it)"
+            )
     if frame_range is not None:
         found = [f for f in found if frame_range[0] <= f <= frame_range[1]]
         if not found:

@@ -11,8 +11,9 @@
   output task's entries are replaced by what its result lists (``partial``
   when it ran without a failed input); the files of planned output tasks
   that failed or were skipped, and files a task no longer writes, are
-  deleted from OUT. The caller then writes the summary
-  (:meth:`OutputBook.save_summary`), which saves the record.
+  deleted from OUT; files in OUT's own folders that the record does not
+  list are kept and named (:attr:`OutputBook.strays`). The caller then
+  writes the summary (:meth:`OutputBook.save_summary`), which saves the record.
 
 All of it runs in the command's process, while it holds OUT's lock.
 """
@@ -25,6 +26,7 @@ from typing import Any, Iterable
 from datagen.masks.export import OUTPUT_STAGES, result_files
 from datagen.masks.stage_results import load_json
 from datagen.out.names import PathLike, summary_path
+from datagen.out.owned import stray_files
 from datagen.out.record import PARTIAL, WRITTEN, OutputRecord, RecordCheck, relative_name, write_files
 from datagen.out.summary import RunSummary, summary_bytes
 from workflows import RunReport
@@ -49,6 +51,7 @@ class OutputBook:
         self.check = RecordCheck(self.record, config_hash, OUTPUT_STAGES, verify)
         self.results: dict[tuple, dict] = {}  # (stage, sequence, frame) -> result of the output tasks that ended well
         self.removed: list[str] = []  # files deleted from OUT by finish
+        self.strays: list[str] = []  # files in OUT's own folders the record does not list (kept), after finish
 
     def prepare(self, to_compute: Iterable[Any]) -> None:
         """Mark the files of the output tasks about to run, drop the old summary, save the record.
@@ -86,6 +89,7 @@ class OutputBook:
             self._remove(
                 self.record.put(owner, result_files(result), self.config_hash, PARTIAL if o.partial else WRITTEN)
             )
+        self.strays = stray_files(self.out, self.record.files)
 
     def save_summary(self, summary: RunSummary) -> Path:
         """Write ``OUT/summary.json``, record it, and save the record (the run's last write)."""

@@ -17,6 +17,7 @@ import numpy as np
 
 from base import write_bytes_atomic
 from datagen.out.json_text import read_json
+from datagen.out.record import WRITTEN
 from datagen.out.names import PathLike, frame_file_name, ignore_path, index_mask_path, mask_dir, mask_path
 
 # ------------------------------------------------------------------ masks
@@ -95,6 +96,23 @@ def load_mask_file(path: PathLike) -> np.ndarray:
     if mask.ndim != 2 or not (mask.dtype == bool or np.isin(mask, (0, 1)).all()):
         raise ValueError(f"{path}: expected an (H, W) bool or 0/1 mask, got {mask.shape} {mask.dtype}")
     return mask.astype(bool, copy=False)
+
+
+def recorded_masks(out: PathLike, sequence: str, recorded: Mapping[str, Mapping], config_hash: str) -> dict[int, Path]:
+    """Frame id -> mask file of the masks the record lists as written by the run of ``config_hash``.
+
+    Args:
+        out: the output folder.
+        sequence: the sequence.
+        recorded: OUT's record (name -> entry with ``state`` and ``config_hash``, :mod:`datagen.out.record`).
+        config_hash: the run's config hash.
+    """
+    found = {}
+    for frame_id, path in list_masks(out, sequence).items():
+        entry = recorded.get(path.relative_to(Path(out)).as_posix())
+        if entry is not None and entry.get("state") == WRITTEN and entry.get("config_hash") == config_hash:
+            found[frame_id] = path
+    return found
 
 
 def list_masks(out: PathLike, sequence: str) -> dict[int, Path]:

@@ -1,4 +1,4 @@
-"""The folders the project owns under OUT, and what is not its own in them.
+"""The folders and files the project owns under OUT, and what is not its own in them.
 
 OUT may be a folder of its own or a folder the user already has, such as
 the dataset root (docs/mask-layout.md: the masks then land beside
@@ -17,6 +17,11 @@ files of the names OUT's layout writes there (``.summary.json.<pid><hex>.tmp``,
 ``.index_mask.json.<pid><hex>.tmp``, ...) are removed. A user's ``*.tmp``
 anywhere is kept (:data:`base.files.TEMP_FILE` matches only the project's
 temporary names).
+
+A command's output file (``datagen pointcloud --out/--preview``,
+``datagen evaluate --json``) may lie in OUT, but never over OUT's own files
+(:func:`check_output_path`): the names of OUT's layout, anything in the
+owned folders, and every file the record lists as another command's.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import os
 from pathlib import Path
 from typing import Iterable, Mapping
 
-from base import TEMP_FILE, remove_temp_files
+from base import TEMP_FILE, CommandError, remove_temp_files
 from datagen.out import names
 from workflows import WorkflowError
 
@@ -42,6 +47,10 @@ ROOT_FILES = (
     names.EVALUATION_NAME,
 )
 SEQUENCE_FILES = (names.INDEX_MASK_FILE,)
+
+
+class OutputPathError(CommandError):
+    """A command's output file would replace one of OUT's own, or names a folder (exit code 2)."""
 
 
 class SymlinkedFolderError(WorkflowError):
@@ -129,3 +138,50 @@ def describe_strays(strays: list[str]) -> str:
     """``N file(s) ... : a, b, ... (and M more)``: one line for the printed summary."""
     shown = ", ".join(strays[:STRAYS_SHOWN]) + (f" (and {len(strays) - STRAYS_SHOWN} more)" if len(strays) > STRAYS_SHOWN else "")
     return f"{len(strays)} file(s) in OUT's folders are not in its record (kept, and ignored): {shown}"
+
+
+def check_output_path(
+    out: names.PathLike,
+    path: names.PathLike,
+    option: str,
+    recorded: Mapping[str, Mapping],
+    own_stage: str = "",
+    allowed: Iterable[str] = (),
+) -> None:
+    """Refuse an output file that is a folder, or that would replace one of OUT's own files.
+
+    Args:
+        out: the ``build-masks`` output folder the command works on.
+        path: the file the command is about to write.
+        option: the flag that named it (for the message).
+        recorded: OUT's record (name -> entry with ``stage``).
+        own_stage: the command's own record stage: a file it recorded before
+            (a PLY it wrote into OUT) may be written again.
+        allowed: names of OUT's layout the command writes itself (``evaluation.json`` for ``evaluate --json``).
+
+    Raises:
+        OutputPathError: naming the option, the path and whose file it is.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputPathError(f"{option} {path} is a folder: give the file to write")
+    try:
+        name = path.resolve().relative_to(Path(out).resolve()).as_posix()
+    except ValueError:
+        return  # outside OUT
+    top = name.split("/")[0]
+    parts = name.split("/")
+    owned_folder = top == names.WORK_DIR_NAME or (
+        len(parts) > 3 and top == names.SEQUENCES_DIR and parts[2] in OWNED_SEQUENCE_DIRS
+    )
+    fixed = name in (*ROOT_FILES, names.LOCK_NAME) or (
+        len(parts) == 3 and top == names.SEQUENCES_DIR and parts[2] in SEQUENCE_FILES
+    )
+    entry = recorded.get(name)
+    others = entry is not None and entry.get("stage") != own_stage
+    if name not in set(allowed) and (owned_folder or fixed or others):
+        whose = f"written by {entry.get('stage')}" if entry is not None else "a name of OUT's layout"
+        raise OutputPathError(
+            f"{option} {path} is one of OUT's own files ({name}: {whose}, docs/mask-layout.md); "
+            "writing it would replace it: give another path"
+        )

@@ -12,7 +12,11 @@ part is shown as such on the page:
 | instance decisions per class and sequence | ``sequences/<seq>/aux/<frame>.json`` (:mod:`datagen.out.aux_files`) |
 | preview thumbnails | ``sequences/<seq>/aux/<frame>.png``, at most :data:`MAX_THUMBNAILS` evenly spaced |
 | evaluation figures | given (``datagen report --gt``), or saved in OUT (:mod:`datagen.out.evaluation_file`) |
-| point-cloud preview | ``OUT/pointcloud.json`` (:mod:`datagen.out.cloud_record`) naming a preview PNG that exists |
+| point-cloud preview | ``OUT/pointcloud.json`` (:mod:`datagen.out.cloud_record`): its PNG, if of this run |
+| stray files | files in OUT's own folders that ``OUT/record.json`` does not list (:mod:`datagen.out.owned`) |
+
+A file that cannot be read, or holds values of the wrong type, is listed
+among the problems; the rest of the page is still made.
 
 Stage times are the run report's only: ``summary.json`` keeps a copy of the
 task seconds, but the page takes them, and their share per frame written,
@@ -31,7 +35,9 @@ import numpy as np
 from datagen.out import names
 from datagen.out.aux_files import aux_frames, preview_frames, read_aux
 from datagen.out.cloud_record import read_cloud_record
-from datagen.out.evaluation_file import saved_evaluation
+from datagen.out.evaluation_file import evaluation_problem, saved_evaluation
+from datagen.out.owned import stray_files
+from datagen.out.record import OutputRecord
 from datagen.out.report_files import read_run_report
 from datagen.out.run_config import recorded_config_text
 from datagen.out.summary import read_summary
@@ -55,6 +61,8 @@ class ReportContents:
         thumbnails: the evenly spaced subset of ``previews`` shown.
         evaluation: the ``datagen evaluate`` JSON (None when there is none); evaluation_source: where it came from.
         cloud: the point-cloud record (None when none); cloud_preview: its preview PNG when it exists.
+        cloud_stale: why the cloud is not of the run shown ("" when it is: the record's config hash is the run's).
+        strays: files in OUT's own folders that its record does not list (kept, ignored by the commands).
         problems: parts that could not be read, with the reason.
     """
 
@@ -70,13 +78,16 @@ class ReportContents:
     evaluation_source: str = ""
     cloud: Optional[dict] = None
     cloud_preview: Optional[Path] = None
+    cloud_stale: str = ""
+    strays: list[str] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
 
     @property
     def config_hash(self) -> Optional[str]:
         """The run's config hash (``summary.json``), None when unknown."""
         info = (self.summary or {}).get("info", {})
-        return info.get("config_hash")
+        value = info.get("config_hash") if isinstance(info, dict) else None
+        return value if isinstance(value, str) else None
 
     @property
     def stages(self) -> dict[str, dict]:
@@ -138,6 +149,9 @@ def read_contents(out: Path, evaluation: Optional[tuple[dict, str]] = None) -> R
         contents.run_report = read_run_report(out)
     except ValueError as exc:
         contents.problems.append(str(exc))
+    if contents.run_report is not None and not isinstance(contents.run_report, dict):
+        contents.problems.append(f"{names.run_report_path(out)}: not a run report (a JSON object)")
+        contents.run_report = None
     contents.config_text = recorded_config_text(out)
     for sequence in sequences_of(out):
         _decisions(contents, sequence)
@@ -147,7 +161,36 @@ def read_contents(out: Path, evaluation: Optional[tuple[dict, str]] = None) -> R
     else:
         contents.evaluation, source = saved_evaluation(out)
         contents.evaluation_source = f"saved in {Path(source).name}" if source else ""
-    contents.cloud = read_cloud_record(out)
-    if contents.cloud and contents.cloud.get("preview") and Path(contents.cloud["preview"]).is_file():
-        contents.cloud_preview = Path(contents.cloud["preview"])
+        contents.problems += [p for p in [evaluation_problem(out)] if p]
+    _cloud(contents)
+    _strays(contents)
     return contents
+
+
+def _cloud(contents: ReportContents) -> None:
+    """The point-cloud record, its preview, and whether it is of the run shown (a damaged record is a problem)."""
+    try:
+        contents.cloud = read_cloud_record(contents.out)
+    except ValueError as exc:
+        contents.problems.append(str(exc))
+        return
+    if not contents.cloud:
+        return
+    made_by, shown = contents.cloud.get("config_hash"), contents.config_hash
+    if made_by != shown:
+        contents.cloud_stale = (
+            f"made from the run of config {made_by}, not the run shown (config {shown or 'unknown'}): "
+            "run datagen pointcloud again for this run"
+        )
+    preview = contents.cloud.get("preview")
+    if isinstance(preview, str) and Path(preview).is_file():
+        contents.cloud_preview = Path(preview)
+
+
+def _strays(contents: ReportContents) -> None:
+    """Files in OUT's own folders that the record does not list (none are listed without a usable record)."""
+    record = OutputRecord.load(contents.out)
+    if record.problem:
+        contents.problems.append(record.problem)
+    elif record.files:
+        contents.strays = stray_files(contents.out, record.files)

@@ -9,8 +9,13 @@ Sections (each a ``<section id=...>``, present even when its data is not):
 * ``stages``: per-stage tasks (computed, cached, failed, skipped) and task / wall seconds;
 * ``decisions``: instances by decision per sequence and class, failures and skips;
 * ``evaluation``: the ``datagen evaluate`` figures, when there are any;
-* ``pointcloud``: the preview of the last ``datagen pointcloud``, when there is one;
-* ``previews``: at most 60 evenly spaced preview thumbnails, each linking to its full preview (last: the longest).
+* ``pointcloud``: the preview of the last ``datagen pointcloud``, when there is one of this run (else: stale);
+* ``previews``: at most 60 evenly spaced preview thumbnails, each linking to its full preview (last: the longest);
+* ``strays`` (only when there are any): files in OUT's own folders that its record does not list;
+* ``problems`` (only when there are any): files that could not be read or shown.
+
+A section whose data has the wrong types (a damaged file) is replaced by a
+note and listed among the problems: the page is always made.
 
 It only renders: what is read from OUT is :mod:`datagen.report.contents`, and
 :mod:`datagen.report.writer` writes the page.
@@ -22,16 +27,17 @@ import base64
 import html
 import io
 from pathlib import Path
-from typing import Iterable, Optional, Sequence
+from typing import Callable, Iterable, Optional, Sequence
 
 from PIL import Image
 
-from datagen.out.names import AUX_DIR, RUN_CONFIG_NAME, RUN_REPORT_NAME, SEQUENCES_DIR, SUMMARY_NAME
+from datagen.out.names import AUX_DIR, RECORD_NAME, RUN_CONFIG_NAME, RUN_REPORT_NAME, SEQUENCES_DIR, SUMMARY_NAME
 from datagen.report.contents import DECISIONS, ReportContents
 
 THUMB_WIDTH = 150  # pixels
 JPEG_QUALITY = 80
 CLOUD_WIDTH = 1280  # the point-cloud preview is shown at most this wide
+MAX_LISTED = 50  # problems and stray files listed on the page
 STAGE_COLUMNS = ("tasks", "computed", "cached", "failed", "skipped")
 FIGURES = (
     ("precision", "pixel precision"),
@@ -210,6 +216,8 @@ def _pointcloud(c: ReportContents) -> str:
         ],
         numeric_from=9,
     )
+    if c.cloud_stale:  # a cloud of another run must not pass for this one's
+        return facts + f'<p class="failed">stale: {esc(c.cloud_stale)}</p>'
     if c.cloud_preview is None:
         return facts + _missing("no preview image (run datagen pointcloud with --preview)")
     try:
@@ -221,20 +229,42 @@ def _pointcloud(c: ReportContents) -> str:
     return facts + f"\n<p>{img}</p>"
 
 
+def _strays(c: ReportContents) -> str:
+    items = "".join(f"<li>{esc(name)}</li>" for name in c.strays[:MAX_LISTED])
+    more = f"<p>and {len(c.strays) - MAX_LISTED} more</p>" if len(c.strays) > MAX_LISTED else ""
+    note = (
+        f"<p>{len(c.strays)} file(s) in the folders build-masks owns that {RECORD_NAME} does not list: kept, "
+        "and ignored by datagen pointcloud and build-shards.</p>"
+    )
+    return note + f"<ul>{items}</ul>" + more
+
+
+def _guarded(c: ReportContents, name: str, title: str, body: Callable[[ReportContents], str]) -> str:
+    """A section; one whose data has the wrong types (a damaged file) says so, and the page is still made."""
+    try:
+        text = body(c)
+    except (AttributeError, KeyError, TypeError, ValueError, IndexError) as exc:
+        c.problems.append(f"the {name} section could not be shown (a damaged file in OUT?): {exc!r}")
+        text = _missing("could not be shown: see the problems at the end")
+    return _section(name, title, text)
+
+
 def render_page(c: ReportContents) -> str:
     """The HTML text of the report."""
     title = f"build-masks run: {c.out.resolve()}"
     sections = [
-        _section("run", "Run", _run(c)),
-        _section("config", "Config", _config(c)),
-        _section("stages", "Stages: tasks and times", _stages(c)),
-        _section("decisions", "Instance decisions per sequence and class", _decisions(c)),
-        _section("evaluation", "Against the ground truth", _evaluation(c)),
-        _section("pointcloud", "Static point cloud", _pointcloud(c)),
-        _section("previews", "Previews", _previews(c)),
+        _guarded(c, "run", "Run", _run),
+        _guarded(c, "config", "Config", _config),
+        _guarded(c, "stages", "Stages: tasks and times", _stages),
+        _guarded(c, "decisions", "Instance decisions per sequence and class", _decisions),
+        _guarded(c, "evaluation", "Against the ground truth", _evaluation),
+        _guarded(c, "pointcloud", "Static point cloud", _pointcloud),
+        _guarded(c, "previews", "Previews", _previews),
     ]
+    if c.strays:
+        sections.append(_section("strays", "Files OUT's record does not list", _strays(c)))
     if c.problems:
-        items = "".join(f"<li>{esc(p)}</li>" for p in c.problems[:50])
+        items = "".join(f"<li>{esc(p)}</li>" for p in c.problems[:MAX_LISTED])
         sections.append(_section("problems", "Files that could not be read", f"<ul>{items}</ul>"))
     return (
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'

@@ -10,9 +10,8 @@ import numpy as np
 import torch
 from PIL import Image
 
-from helpers.fakes import write_kitti
-
 from datagen.out.record import OutputRecord, file_entry, relative_name
+from helpers.fakes import write_kitti
 
 LIDAR_SCALE = 256.0
 DENSITY = 0.3  # fraction of source pixels with a depth value

@@ -115,6 +115,7 @@ def full_run(tmp_path_factory):
         "ply": str(tmp_path / "c.ply"),
         "preview": str(preview),
         "options": {},
+        "config_hash": "abc123",  # made from the run shown (the summary's hash): not stale
     }
     names.cloud_record_path(out).write_text(json.dumps(cloud))
     return out, decisions, cfg
