@@ -50,7 +50,7 @@ def test_out_at_the_dataset_root_keeps_the_users_tmp_files(small_synth, tmp_path
         path.write_text("the user's")
     assert build(dataset, dataset) == 0
     assert build(dataset, dataset, *B_CONFIG) == 0  # a rerun that rewrites the masks
-    assert all(p.read_text() == "the user's" for p in users)
+    assert [p for p in users if not p.is_file()] == [] and all(p.read_text() == "the user's" for p in users)
     assert len(list((seq / "mvobj_mask").glob("*.npy"))) == 5 and (seq / "index_mask.json").is_file()
 
 
