@@ -32,6 +32,7 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 from datagen.config import MatchConfig, MovingConfig
+from datagen.stages.instance_links import checked_masks, linked_matches
 from datagen.stages.types import FrameDecision, InstanceRecord, Instances, MatchResult, MovingEvidence, TrackMatch
 
 MOVING = "moving"
@@ -102,7 +103,7 @@ def score_instances(
             raise ValueError(f"{name} must be a {hw} bool map like the instance masks, got {m.shape} {m.dtype}")
     if min_evidence_pixels < 0:
         raise ValueError(f"min_evidence_pixels must be >= 0, got {min_evidence_pixels}")
-    _checked(instances.masks)
+    checked_masks(instances.masks)
     n = len(instances)
     evidence_px, moving_px, pixels = (np.zeros(n, np.int64) for _ in range(3))
     moving_evidence = moving & evidence
@@ -123,104 +124,6 @@ def score_instances(
     return ScoredInstances(instances, evidence_px, moving_px, ratios, frame_id)
 
 
-def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """IoU of every pair of masks.
-
-    Args:
-        a: (N, H, W) bool masks.
-        b: (M, H, W) bool masks.
-
-    Returns:
-        (N, M) float64 IoU; 0 where both masks are empty.
-    """
-    if a.shape[1:] != b.shape[1:]:
-        raise ValueError(f"masks of different sizes: {a.shape[1:]} and {b.shape[1:]}")
-
-    def wrap(masks):
-        n = len(_checked(masks))
-        return Instances(masks, ("",) * n, np.zeros(n, np.float32), np.zeros(n, np.int64))
-
-    return instance_iou(wrap(a), wrap(b))
-
-
-def instance_iou(a: Instances, b: Instances) -> np.ndarray:
-    """:func:`iou_matrix` of two frames' instances, on the masks' bounding boxes.
-
-    Returns:
-        (N, M) float64 IoU; 0 where both masks are empty.
-    """
-    if a.masks.shape[1:] != b.masks.shape[1:]:
-        raise ValueError(f"masks of different sizes: {a.masks.shape[1:]} and {b.masks.shape[1:]}")
-    box_a, box_b = a.boxes, b.boxes
-    inter = np.zeros((len(a), len(b)), np.int64)
-    # Only pairs whose boxes overlap can intersect; count them on the boxes' overlap.
-    y0 = np.maximum(box_a[:, None, 0], box_b[None, :, 0])
-    y1 = np.minimum(box_a[:, None, 1], box_b[None, :, 1])
-    x0 = np.maximum(box_a[:, None, 2], box_b[None, :, 2])
-    x1 = np.minimum(box_a[:, None, 3], box_b[None, :, 3])
-    for i, j in zip(*np.nonzero((y1 > y0) & (x1 > x0))):
-        ys, xs = slice(y0[i, j], y1[i, j]), slice(x0[i, j], x1[i, j])
-        inter[i, j] = np.count_nonzero(a.masks[i, ys, xs] & b.masks[j, ys, xs])
-    area_a = np.array([np.count_nonzero(a.crop(i)[1]) for i in range(len(a))], np.int64)
-    area_b = np.array([np.count_nonzero(b.crop(j)[1]) for j in range(len(b))], np.int64)
-    union = area_a[:, None] + area_b[None, :] - inter
-    out = np.zeros(inter.shape, np.float64)
-    np.divide(inter, union, out=out, where=union > 0, dtype=np.float64)
-    return out
-
-
-def best_matches(current: Instances, other: Instances, *, iou_threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """The best same-class match in ``other`` of each instance of ``current``.
-
-    A match needs IoU >= ``iou_threshold`` and IoU > 0 (disjoint masks never
-    match, even with a threshold of 0). Ties go to the lower index.
-
-    Returns:
-        index: (N,) int64 index into ``other``, -1 where unmatched.
-        iou: (N,) float64 IoU of that match (0 where unmatched).
-    """
-    n = len(current)
-    if n == 0 or len(other) == 0:
-        return np.full(n, -1, np.int64), np.zeros(n, np.float64)
-    iou = instance_iou(current, other)
-    same = np.asarray(current.classes)[:, None] == np.asarray(other.classes)[None, :]
-    iou = np.where(same, iou, -1.0)
-    index = iou.argmax(axis=1)
-    best = iou[np.arange(n), index]
-    ok = (best >= iou_threshold) & (best > 0)
-    return np.where(ok, index, -1).astype(np.int64), np.where(ok, best, 0.0)
-
-
-def linked_matches(
-    current: Instances, chain: Sequence[Optional[Instances]], *, iou_threshold: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Follow every instance of t along ``chain`` (frames t+-1, t+-2, ... in that order).
-
-    The link into ``chain[s]`` is the :func:`best_matches` match, in
-    ``chain[s]``, of the instance reached in ``chain[s-1]`` (of t itself for
-    ``s = 0``). A track ends at the first frame without a match (or a None
-    frame: absent, or its stage failed).
-
-    Returns:
-        index: (S, N) int64, the instance reached in each frame, -1 once the track has ended.
-        iou: (S, N) float64, the IoU of each link (0 once ended).
-    """
-    n = len(current)
-    index = np.full((len(chain), n), -1, np.int64)
-    iou = np.zeros((len(chain), n), np.float64)
-    here, reached = current, np.arange(n)
-    for s, other in enumerate(chain):
-        if other is None:
-            break
-        best, best_iou = best_matches(here, other, iou_threshold=iou_threshold)
-        alive = reached >= 0
-        safe = np.where(alive, reached, 0)
-        index[s] = np.where(alive, best[safe] if len(best) else -1, -1)
-        iou[s] = np.where(index[s] >= 0, best_iou[safe] if len(best) else 0.0, 0.0)
-        here, reached = other, index[s]
-    return index, iou
-
-
 def match_frame(
     current: ScoredInstances,
     previous: Optional[ScoredInstances] = None,
@@ -230,6 +133,9 @@ def match_frame(
     moving_ratio_threshold: float,
     earlier: Optional[Sequence[Optional[ScoredInstances]]] = None,
     later: Optional[Sequence[Optional[ScoredInstances]]] = None,
+    mutual: bool = False,
+    weighting: str = "none",
+    min_ratios: int = 1,
 ) -> MatchResult:
     """Decide every instance of frame t and build its auxiliary mask.
 
@@ -243,6 +149,11 @@ def match_frame(
         earlier: for track pooling, those of t-2, t-3, ... (outwards; None
             where absent); None: no track pooling (records carry no track).
         later: the same for t+2, t+3, ...
+        mutual: ``match.mutual``: only mutual best matches link (:func:`datagen.stages.instance_links.best_matches`).
+        weighting: ``match.weighting``: ``none`` (the mean of the ratios) or
+            ``iou`` (each match's ratio weighs the product of the link IoUs
+            from t to it, :func:`pooled_ratio`).
+        min_ratios: ``match.min_ratios`` (:func:`pooled_ratio`).
 
     Returns:
         :class:`MatchResult`: (H, W) bool union of the accepted instances and one
@@ -254,7 +165,7 @@ def match_frame(
     for near, far in ((previous, earlier), (following, later)):
         frames = [near, *(far or ())]
         index, iou = linked_matches(
-            inst, [None if f is None else f.instances for f in frames], iou_threshold=iou_threshold
+            inst, [None if f is None else f.instances for f in frames], iou_threshold=iou_threshold, mutual=mutual
         )
         sides.append((frames, index, iou))
 
@@ -264,8 +175,7 @@ def match_frame(
         own = current.ratio(i)
         found, found_ratios = _nearest_matches(sides, i)
         track = _track_matches(sides, i)
-        ratios = [r for r in (own, *found_ratios, *(m.moving_ratio for m in track)) if r is not None]
-        mean = float(np.mean(ratios)) if ratios else None
+        mean = pooled_ratio(own, sides, i, weighting, min_ratios)
         decision = UNDECIDED if mean is None else MOVING if mean > moving_ratio_threshold else STATIC
         accepted[i] = decision == MOVING
         records.append(
@@ -288,6 +198,44 @@ def match_frame(
         )
     mask = inst.masks[accepted].any(axis=0) if accepted.any() else np.zeros(inst.masks.shape[1:], bool)
     return MatchResult(mask=mask, records=tuple(records))
+
+
+def pooled_ratio(
+    own: Optional[float], sides: list, i: int, weighting: str = "none", min_ratios: int = 1
+) -> Optional[float]:
+    """The mean moving ratio of instance ``i`` and its matches (those that have a ratio); None when none has one.
+
+    ``weighting: iou`` weighs the instance's own ratio 1 and each match's the
+    product of the IoUs of the links from t to it: where masks overlap little
+    from frame to frame (small or fast objects, a mover passing a parked
+    object of its class) a link is as likely another object's, and the track
+    far away counts less than the frames near t.
+
+    Args:
+        own: the instance's own ratio.
+        sides: per side, (frames outwards from t+-1, index (S, N), iou (S, N)) of :func:`linked_matches`.
+        i: the instance.
+        weighting: ``none`` or ``iou``.
+        min_ratios: ``match.min_ratios``: fewer ratios than this (the instance's
+            and its matches') give no pooled ratio (undecided).
+    """
+    if weighting not in ("none", "iou"):
+        raise ValueError(f"unknown match.weighting {weighting!r}")
+    values, weights = ([own], [1.0]) if own is not None else ([], [])
+    for frames, index, iou in sides:
+        weight = 1.0
+        for s in range(len(frames)):
+            j = int(index[s, i])
+            if j < 0:
+                break
+            weight *= float(iou[s, i]) if weighting == "iou" else 1.0
+            ratio = frames[s].ratio(j)
+            if ratio is not None:
+                values.append(ratio)
+                weights.append(weight)
+    if not values or len(values) < min_ratios:
+        return None
+    return float(np.average(values, weights=weights)) if weighting == "iou" else float(np.mean(values))
 
 
 def _nearest_matches(sides: list, i: int) -> tuple[list, list]:
@@ -366,6 +314,7 @@ def decide_keyframe(
         after,
         iou_threshold=match.iou_threshold,
         moving_ratio_threshold=match.moving_ratio_threshold,
+        mutual=match.mutual,
         **track,
     )
     return FrameDecision(result, previous if before is not None else None, following if after is not None else None)
@@ -424,10 +373,3 @@ def match_instances(
         iou_threshold=iou_threshold,
         moving_ratio_threshold=moving_ratio_threshold,
     )
-
-
-def _checked(masks: np.ndarray) -> np.ndarray:
-    """``masks`` if (N, H, W) bool, else a ValueError."""
-    if masks.ndim != 3 or masks.dtype != bool:
-        raise ValueError(f"masks must be (N, H, W) bool, got {masks.shape} {masks.dtype}")
-    return masks
