@@ -26,7 +26,7 @@ from typing import Any, Iterable
 from datagen.masks.export import OUTPUT_STAGES, result_files
 from datagen.masks.stage_results import load_json
 from datagen.out.names import PathLike, summary_path
-from datagen.out.owned import stray_files
+from datagen.out.owned import is_own_file, stray_files
 from datagen.out.record import PARTIAL, WRITTEN, OutputRecord, RecordCheck, relative_name, write_files
 from datagen.out.summary import RunSummary, summary_bytes
 from workflows import RunReport
@@ -104,5 +104,6 @@ class OutputBook:
         return relative_name(self.out, summary_path(self.out))
 
     def _remove(self, names: list[str]) -> None:
-        self.record.remove_files(names)
-        self.removed.extend(names)
+        own = [name for name in names if is_own_file(name)]  # a record naming a user's file never deletes it
+        self.record.remove_files(own)
+        self.removed.extend(own)

@@ -140,6 +140,23 @@ def describe_strays(strays: list[str]) -> str:
     return f"{len(strays)} file(s) in OUT's folders are not in its record (kept, and ignored): {shown}"
 
 
+def is_own_file(name: str) -> bool:
+    """Whether ``name`` (relative to OUT, ``/`` separators) lies where the project may delete a file.
+
+    In an owned folder of a sequence, or one of the names this layout writes
+    at OUT's top or in ``sequences/<seq>/``. A record that names anything else
+    (hand-edited, or hostile) never makes a run delete it.
+    """
+    parts = name.split("/")
+    if any(part in ("", ".", "..") for part in parts):
+        return False
+    if len(parts) == 1:
+        return name in ROOT_FILES
+    if parts[0] != names.SEQUENCES_DIR or len(parts) < 3:
+        return False
+    return (len(parts) == 3 and parts[2] in SEQUENCE_FILES) or (len(parts) > 3 and parts[2] in OWNED_SEQUENCE_DIRS)
+
+
 def check_output_path(
     out: names.PathLike,
     path: names.PathLike,

@@ -97,3 +97,16 @@ def test_damaged_metadata_files_in_out_are_reported_never_fatal(small_synth, sma
     page = (out / "report.html").read_text()
     assert "evaluation.json: not valid JSON" in page and "pointcloud.json" in page
     assert json.loads((out / "summary.json").read_text())["info"]["status"] == "ok"
+
+
+def test_a_record_naming_a_users_file_never_deletes_it(small_synth, tmp_path):
+    dataset = _copy(small_synth, tmp_path / "dataset")
+    assert build(dataset, dataset) == 0
+    image = dataset / "sequences" / SEQ / "image_2" / "000000.png"
+    record = json.loads((dataset / "record.json").read_text())
+    entry = dict(record["files"][f"sequences/{SEQ}/mvobj_mask/000000.npy"])  # frame 0's export owns it now
+    record["files"][image.relative_to(dataset).as_posix()] = entry
+    (dataset / "record.json").write_text(json.dumps(record))
+    before = image.read_bytes()
+    assert build(dataset, dataset) == 0  # frame 0's export runs again and no longer "writes" the image
+    assert image.is_file() and image.read_bytes() == before

@@ -11,6 +11,7 @@ from datagen.out.owned import (
     SymlinkedFolderError,
     check_not_symlinked,
     check_output_path,
+    is_own_file,
     remove_own_temp_files,
     stray_files,
 )
@@ -92,3 +93,10 @@ def test_output_paths_over_outs_own_files_are_refused(tmp_path, name, stage, all
         check_output_path(tmp_path, path, "--out", recorded, own_stage="pointcloud", allowed=allowed)
     with pytest.raises(OutputPathError, match="is a folder"):
         check_output_path(tmp_path, tmp_path, "--out", recorded)
+
+
+def test_only_files_in_the_projects_places_may_be_deleted():
+    own = ["summary.json", "sequences/00/index_mask.json", "sequences/00/mvobj_mask/000001.npy", "sequences/0/aux/x"]
+    others = ["sequences/00/image_2/000000.png", "calib.txt", "../x", "sequences/00/mvobj_mask/../../../x", "/etc/x"]
+    others.append("sequences/00/mvobj_mask")  # the folder itself
+    assert all(is_own_file(n) for n in own) and not any(is_own_file(n) for n in others)
