@@ -30,7 +30,7 @@ HASH_BLOCK = 1 << 22  # bytes read at a time when hashing a file
 # ".<final name>.<pid><random>.tmp" plus the final name's suffix (np.savez and h5py want theirs); also the older
 # ".<final name>.<pid>.<hex>.tmp" and the engine's ".<final name>.partial.tmp<suffix>"
 # (workflows.cache.partial_path). Only these: a user's ".notes.tmp" is not the project's and is never deleted.
-TEMP_FILE = re.compile(r"^\..+(\.[0-9]*\.?[0-9a-f]{8,}|\.partial)\.tmp(\.[A-Za-z0-9]+)?$")
+TEMP_FILE = re.compile(r"^\..+(\.[0-9]+\.?[0-9a-f]{3,}|\.[0-9a-f]{8,}|\.partial)\.tmp(\.[A-Za-z0-9]+)?$")
 
 
 def temp_path_for(final: PathLike, suffix: Optional[str] = None) -> Path:

@@ -116,7 +116,15 @@ def evenly_spaced(items: list, limit: int = MAX_THUMBNAILS) -> list:
 
 
 def _decisions(contents: ReportContents, sequence: str) -> None:
+    """Decision counts and previews of a sequence's aux files (strays left out: they are listed apart)."""
+    strays = set(contents.strays)
+
+    def stray(path: Path) -> bool:
+        return path.relative_to(contents.out).as_posix() in strays
+
     for frame_id in aux_frames(contents.out, sequence):
+        if stray(names.aux_json_path(contents.out, sequence, frame_id)):
+            continue
         try:
             doc = read_aux(contents.out, sequence, frame_id)
         except (ValueError, FileNotFoundError) as exc:
@@ -127,7 +135,9 @@ def _decisions(contents: ReportContents, sequence: str) -> None:
             counts = contents.decisions.setdefault((sequence, str(record["class"])), defaultdict(int))
             counts[str(record["decision"])] += 1
     for frame_id in preview_frames(contents.out, sequence):
-        contents.previews.append((sequence, frame_id, names.preview_path(contents.out, sequence, frame_id)))
+        path = names.preview_path(contents.out, sequence, frame_id)
+        if not stray(path):
+            contents.previews.append((sequence, frame_id, path))
 
 
 def read_contents(out: Path, evaluation: Optional[tuple[dict, str]] = None) -> ReportContents:
@@ -153,6 +163,7 @@ def read_contents(out: Path, evaluation: Optional[tuple[dict, str]] = None) -> R
         contents.problems.append(f"{names.run_report_path(out)}: not a run report (a JSON object)")
         contents.run_report = None
     contents.config_text = recorded_config_text(out)
+    _strays(contents)
     for sequence in sequences_of(out):
         _decisions(contents, sequence)
     contents.thumbnails = evenly_spaced(contents.previews)
@@ -163,7 +174,6 @@ def read_contents(out: Path, evaluation: Optional[tuple[dict, str]] = None) -> R
         contents.evaluation_source = f"saved in {Path(source).name}" if source else ""
         contents.problems += [p for p in [evaluation_problem(out)] if p]
     _cloud(contents)
-    _strays(contents)
     return contents
 
 

@@ -109,3 +109,15 @@ def test_a_write_error_without_a_file_name_names_the_final_file(tmp_path, monkey
     monkeypatch.setattr(os, "fsync", real_fsync)
     assert err.value.errno == 28 and err.value.filename == str(final) and str(final) in str(err.value)
     assert list(tmp_path.iterdir()) == []  # no temporary file, nothing under the final name
+
+
+def test_a_users_tmp_files_are_not_the_projects(tmp_path):
+    users = [".notes.tmp", ".my.backup.tmp", ".a.tmp.npy", ".decade.tmp"]
+    assert not [name for name in users if TEMP_FILE.match(name)]
+    (tmp_path / "sub").mkdir()
+    deep = temp_path_for(tmp_path / "sub" / "x.npy")
+    top = temp_path_for(tmp_path / "y.json")
+    for path in [deep, top] + [tmp_path / name for name in users]:
+        path.write_bytes(b"x")
+    assert remove_temp_files(tmp_path, recursive=False) == 1  # the top folder's own only
+    assert deep.exists() and not top.exists() and all((tmp_path / name).exists() for name in users)
