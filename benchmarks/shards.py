@@ -141,11 +141,16 @@ def _dvso_points(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
 
 
 def write_masks(root: Path, frames: int, hw: tuple[int, int], seed: int) -> None:
-    """Masks in the official layout; every third frame has a moving block."""
+    """Masks in the official layout; every third frame has a moving block.
+
+    Recorded in ``root/record.json`` as one build-masks run's (build-shards packs only recorded masks).
+    """
+    from datagen.out.record import OutputRecord, file_entry, relative_name
+
     rng = np.random.default_rng(seed)
     d = root / "sequences" / "00" / "mvobj_mask"
     d.mkdir(parents=True, exist_ok=True)
-    flags = {}
+    flags, written = {}, {}
     for f in range(frames):
         m = np.zeros(hw, bool)
         if f % 3 == 0:
@@ -153,7 +158,14 @@ def write_masks(root: Path, frames: int, hw: tuple[int, int], seed: int) -> None
             m[y : y + hw[0] // 5, x : x + hw[1] // 6] = True
         np.save(d / f"{f:06d}.npy", m)
         flags[str(f)] = bool(m.any())
+        written[("export", "00", f)] = d / f"{f:06d}.npy"
     (root / "sequences" / "00" / "index_mask.json").write_text(json.dumps(flags))
+    written[("index", "00", None)] = root / "sequences" / "00" / "index_mask.json"
+    record = OutputRecord.load(root)
+    for owner, path in written.items():
+        record.put(owner, {relative_name(root, path): file_entry(path.read_bytes())}, "benchmark")
+    record.config_hash = "benchmark"
+    record.save()
 
 
 class FolderDataset(Dataset):

@@ -70,12 +70,17 @@ def write_masks(
         (root / "sequences" / seq / "index_mask.json").write_text(json.dumps(flags))
         written[("index", seq, None)] = root / "sequences" / seq / "index_mask.json"
     if config_hash is not None:
-        record = OutputRecord.load(root)
-        for owner, path in written.items():
-            record.put(owner, {relative_name(root, path): file_entry(path.read_bytes())}, config_hash)
-        record.config_hash = config_hash
-        record.save()
+        record_masks(root, written, config_hash)
     return root
+
+
+def record_masks(root: Path, written: dict, config_hash: str = FAKE_CONFIG_HASH) -> None:
+    """Add files to ``root/record.json`` as a build-masks run of ``config_hash`` would: owner -> path."""
+    record = OutputRecord.load(root)
+    for owner, path in written.items():
+        record.put(owner, {relative_name(root, path): file_entry(Path(path).read_bytes())}, config_hash)
+    record.config_hash = config_hash
+    record.save()
 
 
 def fake_dataset(tmp: Path, frames=range(6), stereo: bool = True, sparse=(), gt=(), seq: str = "00") -> Path:

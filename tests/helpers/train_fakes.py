@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from helpers.shard_fakes import record_masks
 from monorec.training.config import TrainConfig, load_train_config
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -45,15 +46,19 @@ def synth(root: Path, frames: int = 8, seed: int = 0, size=SIZE) -> Path:
 
 
 def gt_masks(dataset: Path, out: Path, sequence: str = "00") -> Path:
-    """The synthetic scene's ground-truth moving masks in the official auxiliary-mask layout."""
+    """The synthetic scene's ground-truth moving masks in the official auxiliary-mask layout.
+
+    They are recorded in ``out/record.json`` as a build-masks run's, so build-shards packs them.
+    """
     from datagen.out import mask_files
 
-    flags = {}
+    flags, written = {}, {}
     for path in sorted((dataset / "gt" / sequence / "moving").glob("*.npy")):
         mask = np.load(path)
-        mask_files.write_mask(out, sequence, int(path.stem), mask)
+        written[("export", sequence, int(path.stem))] = mask_files.write_mask(out, sequence, int(path.stem), mask)
         flags[int(path.stem)] = bool(mask.any())
-    mask_files.write_index_mask(out, sequence, flags)
+    written[("index", sequence, None)] = mask_files.write_index_mask(out, sequence, flags)
+    record_masks(out, written)
     return out
 
 
