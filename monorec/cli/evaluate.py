@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Optional
 
-from base import CommandError, write_text_atomic
+from base import CommandError, write_json_atomic
 from monorec.cli.common import add_checkpoint_options, load_model, loader_workers
 
 
@@ -109,6 +108,5 @@ def run(args: argparse.Namespace) -> int:
             "target": args.target,
             **result.as_dict(),
         }
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(args.json, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+        write_json_atomic(args.json, doc)  # strict JSON (base.files: the one JSON writer)
     return 0
