@@ -75,10 +75,15 @@ def write_masks(
 
 
 def record_masks(root: Path, written: dict, config_hash: str = FAKE_CONFIG_HASH) -> None:
-    """Add files to ``root/record.json`` as a build-masks run of ``config_hash`` would: owner -> path."""
+    """Add files to ``root/record.json`` as a build-masks run of ``config_hash`` would: owner -> path (or paths).
+
+    An owner's earlier entries are replaced (a frame's mask and ignore mask are one owner's: give both).
+    """
     record = OutputRecord.load(root)
-    for owner, path in written.items():
-        record.put(owner, {relative_name(root, path): file_entry(Path(path).read_bytes())}, config_hash)
+    for owner, paths in written.items():
+        paths = [paths] if isinstance(paths, (str, Path)) else paths
+        entries = {relative_name(root, path): file_entry(Path(path).read_bytes()) for path in paths}
+        record.put(owner, entries, config_hash)
     record.config_hash = config_hash
     record.save()
 

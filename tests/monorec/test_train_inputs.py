@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 from helpers import train_fakes
-from helpers.shard_fakes import fake_dataset, write_depth
+from helpers.shard_fakes import fake_dataset, record_masks, write_depth
 from helpers.train_fakes import CONFIGS, SMOKE, stage_config
 
 from base.files import TEMP_FILE
@@ -92,6 +92,7 @@ def ignore_shards(synth_dataset, tmp_path_factory) -> Path:
         path = names.ignore_path(masks, "00", frame)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.save(path, ignore)
+        record_masks(masks, {("export", "00", frame): [names.mask_path(masks, "00", frame), path]})  # one frame's
     return train_fakes.build_shards(synth_dataset, root / "shards", masks)
 
 
