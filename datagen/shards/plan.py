@@ -31,7 +31,7 @@ from datagen.out.names import ignore_path, index_mask_path, mask_path
 from datagen.readers import SequenceReader, open_sequences
 from datagen.readers.depth_targets import check_depth_png_header
 from datagen.shards.layout import ShardLayout
-from datagen.shards.masks import check_masks_exist, has_ignore_masks
+from datagen.shards.masks import check_masks_exist, check_recorded, has_ignore_masks
 from datagen.shards.samples import SampleKey, plan_samples, sample_inputs
 from monorec import frame_offsets
 from monorec import shard_format as contract
@@ -133,8 +133,9 @@ def plan_build(
     Raises:
         DatasetError: a bad dataset or sequence name, no samples, mixed stereo
             and monocular sequences, a depth PNG that is not 16-bit (or, TUM
-            RGB-D, not of the images' size), or a missing mask or one of
-            another size (naming the first such file).
+            RGB-D, not of the images' size), a missing mask or one of another
+            size (naming the first such file), or masks that the mask folder's
+            record does not vouch for (:func:`datagen.shards.masks.check_recorded`).
     """
     data = config.data
     dataset = Path(dataset).resolve()
@@ -159,6 +160,8 @@ def plan_build(
     ignore = masks is not None and has_ignore_masks(masks, ((s.sequence, s.frame_id) for s in samples))
     if masks is not None:
         _check_mask_sizes(masks, samples, tuple(data.target_size), ignore)
+        # what the record vouches for, under one config (hold reading_masks(masks) meanwhile)
+        check_recorded(masks, [(s.sequence, s.frame_id) for s in samples], ignore)
     by_name = {r.name: r for r in readers}
     _check_depth_headers(by_name, samples)
     layout = ShardLayout(

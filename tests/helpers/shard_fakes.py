@@ -10,10 +10,12 @@ import numpy as np
 import torch
 from PIL import Image
 
+from datagen.out.record import OutputRecord, file_entry, relative_name
 from helpers.fakes import write_kitti
 
 LIDAR_SCALE = 256.0
 DENSITY = 0.3  # fraction of source pixels with a depth value
+FAKE_CONFIG_HASH = "fake0config0hash"  # the config hash write_masks records its masks under
 
 
 def write_depth(
@@ -36,13 +38,26 @@ def write_depth(
 
 
 def write_masks(
-    root: Path, seq: str, frames: Iterable[int], hw=(32, 64), moving=(), seed: int = 2, index_mask: bool = True
+    root: Path,
+    seq: str,
+    frames: Iterable[int],
+    hw=(32, 64),
+    moving=(),
+    seed: int = 2,
+    index_mask: bool = True,
+    config_hash: Optional[str] = FAKE_CONFIG_HASH,
 ) -> Path:
-    """Masks in the official layout: a block of moving pixels for frames in ``moving``."""
+    """Masks in the official layout: a block of moving pixels for frames in ``moving``.
+
+    Like a ``build-masks`` run, the files are entries of ``root/record.json``
+    (added to what it holds), written by the run of ``config_hash``; None
+    writes no record (masks of some other tool).
+    """
     rng = np.random.default_rng(seed)
     d = root / "sequences" / seq / "mvobj_mask"
     d.mkdir(parents=True, exist_ok=True)
     flags = {}
+    written = {}
     for f in frames:
         m = np.zeros(hw, bool)
         if f in moving:
@@ -50,9 +65,27 @@ def write_masks(
             m[y : y + hw[0] // 4, x : x + hw[1] // 4] = True
         np.save(d / f"{f:06d}.npy", m)
         flags[str(int(f))] = bool(m.any())
+        written[("export", seq, int(f))] = d / f"{f:06d}.npy"
     if index_mask:
         (root / "sequences" / seq / "index_mask.json").write_text(json.dumps(flags))
+        written[("index", seq, None)] = root / "sequences" / seq / "index_mask.json"
+    if config_hash is not None:
+        record_masks(root, written, config_hash)
     return root
+
+
+def record_masks(root: Path, written: dict, config_hash: str = FAKE_CONFIG_HASH) -> None:
+    """Add files to ``root/record.json`` as a build-masks run of ``config_hash`` would: owner -> path (or paths).
+
+    An owner's earlier entries are replaced (a frame's mask and ignore mask are one owner's: give both).
+    """
+    record = OutputRecord.load(root)
+    for owner, paths in written.items():
+        paths = [paths] if isinstance(paths, (str, Path)) else paths
+        entries = {relative_name(root, path): file_entry(Path(path).read_bytes()) for path in paths}
+        record.put(owner, entries, config_hash)
+    record.config_hash = config_hash
+    record.save()
 
 
 def fake_dataset(tmp: Path, frames=range(6), stereo: bool = True, sparse=(), gt=(), seq: str = "00") -> Path:
