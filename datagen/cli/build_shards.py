@@ -42,6 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     masks = p.add_mutually_exclusive_group(required=True)
     masks.add_argument("--masks", type=Path, help="mask folder written by `datagen build-masks` (official layout)")
     masks.add_argument("--no-masks", action="store_true", help="build without auxiliary masks")
+    p.add_argument(
+        "--unrecorded-masks",
+        action="store_true",
+        help="--masks has no record.json (masks made by another tool, official layout): pack them as they are "
+        "(a folder with a record is still checked against it)",
+    )
     p.add_argument("--out", type=Path, required=True, help="shard folder (manifest.json and shard-*.h5)")
     p.add_argument(
         "--samples-per-shard", type=int, metavar="N", help="samples per HDF5 file (config shards.samples_per_shard)"
@@ -66,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         raise CommandError(f"--force {unknown[0]}: build-shards has one stage, '{SHARD_STAGE}' (rebuild every shard)")
     with reading_masks(masks):  # the masks' shared lock: a build-masks writing into them is refused (exit code 2)
-        plan = plan_build(args.dataset, args.sequences, cfg, args.out, masks)
+        plan = plan_build(args.dataset, args.sequences, cfg, args.out, masks, unrecorded_masks=args.unrecorded_masks)
         cluster = cluster_from_args(args, device="cpu")  # packing shards is CPU and disk work; bad flags: exit code 2
         check_cluster(cluster)  # a --listen address not of this machine, a scheduler that does not answer: exit 2
         try:

@@ -36,6 +36,7 @@ from datagen.out.lock import hold_out_lock
 from datagen.out.record import WRITTEN, OutputRecord, relative_name
 
 REBUILD_HINT = "rerun `datagen build-masks` into it with one config (or pass --no-masks)"
+UNRECORDED_HINT = "masks made by another tool: pass --unrecorded-masks to pack them as they are"
 
 
 def check_masks_exist(root: Path, frames: Iterable[tuple[str, int]]) -> None:
@@ -118,8 +119,16 @@ def reading_masks(root: Optional[Path]) -> Iterator[None]:
         yield
 
 
-def check_recorded(root: Path, frames: Sequence[tuple[str, int]], ignore: bool) -> None:
+def check_recorded(root: Path, frames: Sequence[tuple[str, int]], ignore: bool, unrecorded: bool = False) -> None:
     """Every mask of ``(sequence, frame_id)`` (and ignore mask, and index) is what the folder's record vouches for.
+
+    Args:
+        root: the mask folder.
+        frames: the keyframes packed.
+        ignore: the ignore masks are packed too.
+        unrecorded: a folder without ``record.json`` (masks another tool made,
+            e.g. a published set in the official layout) is taken as it is;
+            a folder with a record is checked against it all the same.
 
     Raises:
         DatasetError: no usable record, files the record does not list as
@@ -127,10 +136,13 @@ def check_recorded(root: Path, frames: Sequence[tuple[str, int]], ignore: bool) 
             of more than one config hash.
     """
     root = Path(root)
+    if unrecorded and not names.record_path(root).exists():
+        return
     record = OutputRecord.load(root)
     if record.problem or not record.files:
         why = record.problem or f"no {names.RECORD_NAME}: not a build-masks output folder (or of an older version)"
-        raise DatasetError(f"the masks cannot be checked ({why}); {REBUILD_HINT}", root)
+        hint = REBUILD_HINT if record.problem else f"{REBUILD_HINT}; {UNRECORDED_HINT}"
+        raise DatasetError(f"the masks cannot be checked ({why}); {hint}", root)
     problems: dict[str, list[tuple[str, int]]] = {}
     configs: dict[str, list[tuple[str, int]]] = {}
     for sequence, frame_id in frames:

@@ -120,6 +120,8 @@ def plan_build(
     config: PipelineConfig,
     out: Path,
     masks: Optional[Path],
+    *,
+    unrecorded_masks: bool = False,
 ) -> BuildPlan:
     """Check the inputs and plan the shards (reads metadata only).
 
@@ -129,6 +131,8 @@ def plan_build(
         config: ``data`` (readers, frame count, dilation) and ``shards`` are used.
         out: the shard folder.
         masks: the mask folder (official layout), or None to build without masks.
+        unrecorded_masks: take a mask folder without ``record.json`` as it is
+            (``--unrecorded-masks``: masks another tool made).
 
     Raises:
         DatasetError: a bad dataset or sequence name, no samples, mixed stereo
@@ -161,7 +165,7 @@ def plan_build(
     if masks is not None:
         _check_mask_sizes(masks, samples, tuple(data.target_size), ignore)
         # what the record vouches for, under one config (hold reading_masks(masks) meanwhile)
-        check_recorded(masks, [(s.sequence, s.frame_id) for s in samples], ignore)
+        check_recorded(masks, [(s.sequence, s.frame_id) for s in samples], ignore, unrecorded_masks)
     by_name = {r.name: r for r in readers}
     _check_depth_headers(by_name, samples)
     layout = ShardLayout(

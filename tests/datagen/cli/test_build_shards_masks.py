@@ -51,9 +51,9 @@ def _copy_run(small_masks: Path, tmp_path: Path) -> Path:
     return out
 
 
-def _shards(dataset: Path, masks: Path, out: Path) -> int:
+def _shards(dataset: Path, masks: Path, out: Path, *extra: str) -> int:
     argv = ["build-shards", "--config", CONFIG, "--dataset", str(dataset), "--sequences", SEQ, "--workers", "0"]
-    return main([*argv, "--masks", str(masks), "--out", str(out), *SMALL])
+    return main([*argv, "--masks", str(masks), "--out", str(out), *SMALL, *extra])
 
 
 def _nothing_written(shards: Path) -> bool:
@@ -128,3 +128,24 @@ def test_build_shards_and_build_masks_never_overlap_on_out(small_synth, small_ma
         fcntl.flock(lock.fileno(), fcntl.LOCK_SH)
         assert build(small_synth, out) == 2
     assert "in use by another running command" in capsys.readouterr().err
+
+
+def test_masks_without_a_record_pack_only_when_the_user_says_so(small_synth, small_masks, tmp_path, capsys):
+    # Masks another tool made (the official layout, no record.json): refused, with the flag that takes them.
+    out = _copy_run(small_masks, tmp_path)
+    names.record_path(out).unlink()
+    assert _shards(small_synth, out, tmp_path / "refused") == 2
+    assert "--unrecorded-masks" in capsys.readouterr().err
+    assert _nothing_written(tmp_path / "refused")
+    assert _shards(small_synth, out, tmp_path / "shards", "--unrecorded-masks") == 0
+    manifest = json.loads((tmp_path / "shards" / "manifest.json").read_text())
+    for s in manifest["samples"]:
+        assert s["moving_pixels"] == int(np.load(names.mask_path(out, SEQ, s["frame_id"])).sum())
+
+
+def test_a_folder_with_a_record_is_checked_even_with_the_flag(small_synth, small_masks, tmp_path, capsys):
+    out = _copy_run(small_masks, tmp_path)
+    np.save(names.mask_path(out, SEQ, 2), np.ones((64, 128), bool))
+    assert _shards(small_synth, out, tmp_path / "shards", "--unrecorded-masks") == 2
+    assert "other bytes than OUT's record says" in capsys.readouterr().err
+    assert _nothing_written(tmp_path / "shards")
