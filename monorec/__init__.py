@@ -25,7 +25,7 @@ _EXPORTS = {
     "compute_cost_volume": "monorec.cost_volume",
     "cost_volume_depths": "monorec.cost_volume",
     "ShardDataset": "monorec.data",
-    "ShardError": "monorec.data",
+    "ShardError": "monorec.shard_format",
     "frame_offsets": "monorec.frames",
     "backproject": "monorec.geometry",
     "normalize_pixels": "monorec.geometry",
