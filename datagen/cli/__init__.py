@@ -12,6 +12,7 @@ import sys
 from typing import Optional, Sequence
 
 from base import run_guarded
+from datagen.out.names import REPORT_PAGE_NAME
 
 # Subcommand -> its module, in help order. main() imports only the one it runs, so a
 # command (and every dask worker process it starts, which imports this script) loads
@@ -40,7 +41,7 @@ SUMMARIES = {
     "build-shards": "pack training samples into HDF5 shards",
     "verify": "verify HDF5 shards against their manifest",
     "pointcloud": "fuse a run's static depth into one world-frame point cloud, moving objects removed",
-    "report": "write OUT/report.html: the run at a glance",
+    "report": f"write OUT/{REPORT_PAGE_NAME}: the run at a glance",
     "demo": "run the whole pipeline on a fresh synthetic scene",
 }
 DESCRIPTION = "Auxiliary moving-object masks and training data for MonoRec."
