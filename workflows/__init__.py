@@ -65,6 +65,7 @@ _EXPORTS = {
     "REPORT_NAME": "workflows.report",
     "RunReport": "workflows.report",
     "StageResults": "workflows.results",
+    "CHUNK_SCOPE": "workflows.stage",
     "SEQUENCE_SCOPE": "workflows.stage",
     "StageInput": "workflows.stage",
     "StageSpec": "workflows.stage",

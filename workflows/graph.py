@@ -1,4 +1,4 @@
-"""The task graph: one task per (sequence, frame, stage) plus per-sequence tasks.
+"""The task graph: one task per (sequence, frame, stage) plus per-sequence and per-chunk tasks.
 
 :func:`build_graph` turns ``StageSpec`` declarations and a :class:`RunPlan`
 into :class:`Task` objects in dependency order. It
@@ -8,7 +8,10 @@ into :class:`Task` objects in dependency order. It
   task is skipped, skips the task (and what depends on it); an optional one
   is simply absent. An optional input that exists is a dependency the task
   can do without at run time (``Dep.required`` False: see
-  :func:`workflows.task_runner.execute_task`);
+  :func:`workflows.task_runner.execute_task`). A per-chunk task takes the
+  inputs of each of its frames (:func:`chunks` cuts a sequence's planned
+  frames), and a frame task that consumes a per-chunk stage depends on the
+  chunk holding its frame;
 * computes every task's cache key, chained through its inputs' keys and,
   for frame stages that declare ``source_files``, the fingerprint of those
   files (``sources``), and for units with a ``SequencePlan.identities``
@@ -43,7 +46,7 @@ from workflows.cache import (
 )
 from workflows.errors import RunOptionsError
 from workflows.plan import RunPlan
-from workflows.stage import SEQUENCE_SCOPE, StageSpec
+from workflows.stage import CHUNK_SCOPE, FRAME_SCOPE, SEQUENCE_SCOPE, StageSpec
 from workflows.status import CACHED, PENDING, SKIPPED
 
 SourcesFingerprint = Callable[[StageSpec, str, int], str]  # (spec, sequence, frame) -> digest
@@ -93,6 +96,7 @@ class Task:
         state: ``pending``, ``cached`` or ``skipped`` at build time.
         force: recompute even if the file exists (``--force``).
         reason: why it is skipped (build time), else None.
+        frames: a per-chunk task's frames (its id names the first), else ().
     """
 
     id: TaskId
@@ -102,6 +106,7 @@ class Task:
     state: str
     force: bool = False
     reason: Optional[str] = None
+    frames: tuple[int, ...] = ()
 
 
 @dataclass
@@ -154,7 +159,9 @@ def stage_order(specs: Sequence[StageSpec]) -> tuple[str, ...]:
             if inp.stage not in by_name:
                 raise ValueError(f"stage {spec.name} needs unknown stage {inp.stage!r}")
             if by_name[inp.stage].scope == SEQUENCE_SCOPE and spec.scope != SEQUENCE_SCOPE:
-                raise ValueError(f"per-frame stage {spec.name} cannot consume per-sequence stage {inp.stage}")
+                raise ValueError(f"per-{spec.scope} stage {spec.name} cannot consume per-sequence stage {inp.stage}")
+            if by_name[inp.stage].scope == CHUNK_SCOPE and spec.scope != FRAME_SCOPE:
+                raise ValueError(f"per-{spec.scope} stage {spec.name} cannot consume per-chunk stage {inp.stage}")
     order: list[str] = []
     state: dict[str, str] = {}
 
@@ -219,6 +226,7 @@ class _Builder:
         self.verify = verify
         self.digests = {s.name: stage_digest(config, s.config_sections) for s in specs}
         self.tasks: dict[TaskId, Task] = {}
+        self.chunks: dict[tuple[str, int], dict[int, tuple[int, ...]]] = {}  # (sequence, chunk_frames) -> frame -> chunk
         self.rerun: dict[TaskId, str] = {}
         self.repaired: dict[TaskId, str] = {}
 
@@ -227,27 +235,58 @@ class _Builder:
         if tid in self.tasks:
             return self.tasks[tid]
         spec = self.specs[stage]
-        deps: list[Dep] = []
-        reason = None
-        for inp in spec.inputs:
-            for offset in inp.offsets:
-                other = frame + offset * self.plan.dilation
-                if other not in available:
-                    if not inp.optional and reason is None:
-                        reason = f"needs {inp.stage} of frame {other}, which sequence {sequence} does not have"
-                    continue
-                dep = self.frame_task(inp.stage, sequence, available, other)
-                if dep.state == SKIPPED:
-                    # Known now and the same on every run: absent, like a sequence end.
-                    if not inp.optional and reason is None:
-                        reason = f"{dep.id.label} is skipped"
-                    continue
-                deps.append(Dep(dep.id, required=not inp.optional))
+        deps, reason = self._input_deps(spec, sequence, available, (frame,))
         sources = ""
         if self.sources is not None and spec.source_files is not None and reason is None:
             sources = self.sources(spec, sequence, frame)
         sources += _unit_identity(self.plan, sequence, frame)
         return self._add(tid, spec, deps, reason, sources)
+
+    def chunk_task(self, stage: str, sequence: str, available: frozenset, frames: tuple[int, ...]) -> Task:
+        tid = TaskId(stage, sequence, frames[0])
+        if tid in self.tasks:
+            return self.tasks[tid]
+        spec = self.specs[stage]
+        deps, reason = self._input_deps(spec, sequence, available, frames)
+        return self._add(tid, spec, deps, reason, frames=frames)
+
+    def chunk_of(self, stage: str, sequence: str, frame: int) -> Optional[tuple[int, ...]]:
+        """The planned frames of the chunk of per-chunk ``stage`` that holds ``frame`` (None: none does)."""
+        cut = (sequence, self.specs[stage].chunk_frames)
+        if cut not in self.chunks:
+            seq = next(s for s in self.plan.sequences if s.name == sequence)
+            self.chunks[cut] = {f: c for c in chunks(seq.frames, cut[1]) for f in c}
+        return self.chunks[cut].get(frame)
+
+    def _input_deps(
+        self, spec: StageSpec, sequence: str, available: frozenset, frames: tuple[int, ...]
+    ) -> tuple[list[Dep], Optional[str]]:
+        """The deps of a task over ``frames`` (one frame, or a chunk's), and why it is skipped (None: it is not)."""
+        deps: dict[TaskId, Dep] = {}  # a chunk's frames share inputs: each dep once, in first-seen order
+        reason = None
+        for frame in frames:
+            for inp in spec.inputs:
+                for offset in inp.offsets:
+                    other = frame + offset * self.plan.dilation
+                    dep, why = self._dep_task(inp.stage, sequence, available, other)
+                    if dep is None or dep.state == SKIPPED:
+                        # Known now and the same on every run: absent, like a sequence end.
+                        if not inp.optional and reason is None:
+                            reason = why or f"{dep.id.label} is skipped"
+                        continue
+                    deps.setdefault(dep.id, Dep(dep.id, required=not inp.optional))
+        return list(deps.values()), reason
+
+    def _dep_task(self, stage: str, sequence: str, available: frozenset, frame: int) -> tuple[Optional[Task], str]:
+        """The task of ``stage`` that serves ``frame`` (a frame's, or its chunk's), or None and why there is none."""
+        if frame not in available:
+            return None, f"needs {stage} of frame {frame}, which sequence {sequence} does not have"
+        if self.specs[stage].scope != CHUNK_SCOPE:
+            return self.frame_task(stage, sequence, available, frame), ""
+        chunk = self.chunk_of(stage, sequence, frame)
+        if chunk is None:
+            return None, f"needs {stage} of frame {frame}, which the run does not plan"
+        return self.chunk_task(stage, sequence, available, chunk), ""
 
     def sequence_task(self, stage: str, sequence: str, frames: Sequence[int]) -> Task:
         spec = self.specs[stage]
@@ -263,7 +302,15 @@ class _Builder:
                 deps.append(Dep(dep.id, required=not inp.optional))
         return self._add(TaskId(stage, sequence, None), spec, deps, reason)
 
-    def _add(self, tid: TaskId, spec: StageSpec, deps: list[Dep], reason: Optional[str], sources: str = "") -> Task:
+    def _add(
+        self,
+        tid: TaskId,
+        spec: StageSpec,
+        deps: list[Dep],
+        reason: Optional[str],
+        sources: str = "",
+        frames: tuple[int, ...] = (),
+    ) -> Task:
         inputs = [(d.id.stage, d.id.frame, self.tasks[d.id].key) for d in deps]
         key = task_key(spec.name, spec.version, self.digests[spec.name], self.dataset_id, inputs, sources)
         path = result_path(self.work_dir, tid.sequence, spec.name, tid.frame, key, spec.suffix)
@@ -277,7 +324,7 @@ class _Builder:
                 state, force = PENDING, True  # force: the worker must not take the cached file either
         else:
             state = PENDING
-        task = Task(tid, key, path, tuple(deps), state, force, reason)
+        task = Task(tid, key, path, tuple(deps), state, force, reason, frames)
         self.tasks[tid] = task
         return task
 
@@ -344,8 +391,10 @@ def build_graph(
         # whole frames finish early instead of one stage over all frames.
         for frame in seq.frames:
             for name in order:
-                if by_name[name].scope != SEQUENCE_SCOPE:
+                if by_name[name].scope == FRAME_SCOPE:
                     builder.frame_task(name, seq.name, available, frame)
+                elif by_name[name].scope == CHUNK_SCOPE:
+                    builder.chunk_task(name, seq.name, available, builder.chunk_of(name, seq.name, frame))
         for name in order:
             if by_name[name].scope == SEQUENCE_SCOPE:
                 builder.sequence_task(name, seq.name, seq.frames)
@@ -363,6 +412,12 @@ def build_graph(
     graph.rerun = {t: why for t, why in builder.rerun.items() if t in graph.tasks}
     graph.repaired = {t: why for t, why in builder.repaired.items() if t in graph.tasks}
     return graph
+
+
+def chunks(frames: Sequence[int], size: int) -> list[tuple[int, ...]]:
+    """``frames`` (a sequence's planned frames, in order) cut into runs of ``size`` (the last may be shorter)."""
+    ordered = tuple(frames)
+    return [ordered[i : i + size] for i in range(0, len(ordered), size)]
 
 
 def _unit_identity(plan: RunPlan, sequence: str, frame: int) -> str:

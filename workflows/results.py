@@ -37,7 +37,7 @@ from workflows.fingerprint import stage_sources
 from workflows.graph import TaskGraph, TaskId, build_graph
 from workflows.graph_runners import build_time_outcome
 from workflows.plan import RunPlan
-from workflows.stage import SEQUENCE_SCOPE, StageSpec
+from workflows.stage import FRAME_SCOPE, StageSpec
 from workflows.status import CACHED, PENDING
 from workflows.task_runner import Outcome, TaskCall, execute_task
 
@@ -86,8 +86,8 @@ class StageResults:
         by_name = {s.name: s for s in specs}
         if stage not in by_name:
             raise ValueError(f"unknown stage {stage!r} (stages: {', '.join(by_name)})")
-        if by_name[stage].scope == SEQUENCE_SCOPE:
-            raise ValueError(f"stage {stage} is per sequence; StageResults serves per-frame stages")
+        if by_name[stage].scope != FRAME_SCOPE:
+            raise ValueError(f"stage {stage} is per {by_name[stage].scope}; StageResults serves per-frame stages")
         self.stage = stage
         self.specs = {name: by_name[name] for name in _upstream(by_name, stage)}
         self.plan = plan

@@ -36,6 +36,8 @@ from typing import Any, Callable, Literal, Mapping, Optional, Sequence
 
 FRAME_SCOPE = "frame"
 SEQUENCE_SCOPE = "sequence"
+CHUNK_SCOPE = "chunk"
+SCOPES = (FRAME_SCOPE, SEQUENCE_SCOPE, CHUNK_SCOPE)
 
 
 @dataclass(frozen=True)
@@ -79,15 +81,25 @@ class StageSpec:
             keys, so a change upstream invalidates everything downstream.
         compute: ``compute(context, sequence, frame_id, inputs) -> result``
             where ``inputs`` maps ``(stage, frame_id)`` to results and
-            ``frame_id`` is None for a per-sequence stage. ``context`` is
-            described in this module's docstring.
+            ``frame_id`` is None for a per-sequence stage and the chunk's
+            frame ids (a tuple, in order) for a per-chunk stage. ``context``
+            is described in this module's docstring.
         save: ``save(result, path)`` writes the result to exactly ``path``
             (a temporary name ending with ``suffix``; the runner fsyncs it and
             renames it into place).
         load: ``load(path) -> result``.
         suffix: file suffix of saved results, e.g. ``".npz"``.
-        scope: ``"frame"`` (one task per frame) or ``"sequence"`` (one task
-            per sequence, e.g. the export of masks and index_mask.json).
+        scope: ``"frame"`` (one task per frame), ``"sequence"`` (one task
+            per sequence, e.g. the export of masks and index_mask.json) or
+            ``"chunk"``: one task per ``chunk_frames`` consecutive planned
+            frames of a sequence, whose inputs are those of each of its
+            frames (offsets from each), so that work over many frames'
+            small results (e.g. tracks) is done once per chunk and is no
+            serial barrier. A per-frame stage that consumes a per-chunk one
+            gets the result of the chunk holding ``t + offset`` under
+            ``(stage, first frame of that chunk)``; the task's id names that
+            first frame.
+        chunk_frames: planned frames per chunk (per-chunk stages only).
         version: bump it when the stage's code changes its results, so that
             cached results of the old code are not reused.
         source_files: for a per-frame stage,
@@ -108,14 +120,17 @@ class StageSpec:
     save: Callable[[Any, Path], None]
     load: Callable[[Path], Any]
     suffix: str = ".npz"
-    scope: Literal["frame", "sequence"] = FRAME_SCOPE
+    scope: Literal["frame", "sequence", "chunk"] = FRAME_SCOPE
     version: str = "1"
     source_files: Optional[Callable[[Any, str, int], Sequence[Path]]] = None
+    chunk_frames: int = 0
 
     def __post_init__(self) -> None:
-        if self.scope not in (FRAME_SCOPE, SEQUENCE_SCOPE):
-            raise ValueError(f"stage {self.name}: scope must be 'frame' or 'sequence', got {self.scope!r}")
+        if self.scope not in SCOPES:
+            raise ValueError(f"stage {self.name}: scope must be 'frame', 'sequence' or 'chunk', got {self.scope!r}")
+        if (self.scope == CHUNK_SCOPE) != (self.chunk_frames > 0):
+            raise ValueError(f"stage {self.name}: chunk_frames > 0 goes with scope 'chunk', got {self.chunk_frames}")
         if not self.suffix.startswith("."):
             raise ValueError(f"stage {self.name}: suffix must start with '.', got {self.suffix!r}")
-        if self.source_files is not None and self.scope == SEQUENCE_SCOPE:
+        if self.source_files is not None and self.scope != FRAME_SCOPE:
             raise ValueError(f"stage {self.name}: source_files is for per-frame stages")

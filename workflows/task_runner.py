@@ -33,7 +33,7 @@ from typing import Any, Callable, Iterator, Mapping, Optional
 from base import atomic_path, sha256_file
 from workflows.cache import CorruptCacheEntry, is_cached, load_verified, partial_path, read_checksum, write_checksum
 from workflows.graph import Dep, Task, TaskId
-from workflows.stage import SEQUENCE_SCOPE, StageSpec
+from workflows.stage import CHUNK_SCOPE, SEQUENCE_SCOPE, StageSpec
 from workflows.status import CACHED, CANCELLED, COMPUTED, FAILED, OK_STATES, SKIPPED
 
 
@@ -138,11 +138,12 @@ class TaskCall:
     path: str
     force: bool
     deps: tuple[Dep, ...]
+    frames: tuple[int, ...] = ()  # a per-chunk task's frames
 
     @staticmethod
     def of(task: Task) -> "TaskCall":
         """The call that runs ``task``."""
-        return TaskCall(task.id, str(task.path), task.force, task.deps)
+        return TaskCall(task.id, str(task.path), task.force, task.deps, task.frames)
 
 
 class LazyInputs(Mapping):
@@ -225,7 +226,8 @@ def execute_task(context: Any, call: TaskCall, specs: Mapping[str, StageSpec], r
     for attempt in range(1, retries + 2):
         try:
             if result is _NOT_COMPUTED:  # a failed save (a full disk) is retried without recomputing
-                result = spec.compute(context, call.id.sequence, call.id.frame, inputs)
+                where = call.frames if spec.scope == CHUNK_SCOPE else call.id.frame
+                result = spec.compute(context, call.id.sequence, where, inputs)
             digest = save_result(spec, result, target, checksum_file=not partial)
             return Outcome(
                 call.id, COMPUTED, str(target), start, time.time(), attempt, here, partial=partial, checksum=digest

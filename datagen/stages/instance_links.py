@@ -6,7 +6,7 @@ they know nothing of moving evidence.
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -75,11 +75,30 @@ def best_matches(
         index: (N,) int64 index into ``other``, -1 where unmatched.
         iou: (N,) float64 IoU of that match (0 where unmatched).
     """
-    n = len(current)
-    if n == 0 or len(other) == 0:
-        return np.full(n, -1, np.int64), np.zeros(n, np.float64)
+    if len(current) == 0 or len(other) == 0:
+        return best_from_iou(np.zeros((len(current), len(other))), (), (), iou_threshold=iou_threshold)
     iou = instance_iou(current, other)
-    same = np.asarray(current.classes)[:, None] == np.asarray(other.classes)[None, :]
+    return best_from_iou(iou, current.classes, other.classes, iou_threshold=iou_threshold, mutual=mutual)
+
+
+def best_from_iou(
+    iou: np.ndarray,
+    classes: Sequence[str],
+    other_classes: Sequence[str],
+    *,
+    iou_threshold: float,
+    mutual: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`best_matches` from the (N, M) IoU of two frames' instances and their classes (N and M names).
+
+    Returns:
+        index: (N,) int64 index into the other frame, -1 where unmatched.
+        iou: (N,) float64 IoU of that match (0 where unmatched).
+    """
+    n, m = iou.shape
+    if n == 0 or m == 0:
+        return np.full(n, -1, np.int64), np.zeros(n, np.float64)
+    same = np.asarray(classes)[:, None] == np.asarray(other_classes)[None, :]
     iou = np.where(same, iou, -1.0)
     index = iou.argmax(axis=1)
     best = iou[np.arange(n), index]
@@ -103,19 +122,45 @@ def linked_matches(
         index: (S, N) int64, the instance reached in each frame, -1 once the track has ended.
         iou: (S, N) float64, the IoU of each link (0 once ended).
     """
-    n = len(current)
-    index = np.full((len(chain), n), -1, np.int64)
-    iou = np.zeros((len(chain), n), np.float64)
-    here, reached = current, np.arange(n)
-    for s, other in enumerate(chain):
-        if other is None:
+    frames = [current, *chain]
+
+    def step(s: int) -> Optional[tuple[np.ndarray, np.ndarray]]:
+        if chain[s] is None:
+            return None
+        return best_matches(frames[s], chain[s], iou_threshold=iou_threshold, mutual=mutual)
+
+    return follow_links(len(current), len(chain), step)
+
+
+def follow_links(
+    n: int, length: int, step: Callable[[int], Optional[tuple[np.ndarray, np.ndarray]]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tracks of :func:`linked_matches` from the best matches of each link.
+
+    Args:
+        n: instances of t.
+        length: frames of the chain (S).
+        step: ``step(s)``: the :func:`best_matches` (index, iou) of the
+            instances of the chain's frame ``s - 1`` (of t for ``s = 0``) into
+            frame ``s``; None where frame ``s`` is absent (the tracks end).
+
+    Returns:
+        index: (S, N) int64, the instance reached in each frame, -1 once the track has ended.
+        iou: (S, N) float64, the IoU of each link (0 once ended).
+    """
+    index = np.full((length, n), -1, np.int64)
+    iou = np.zeros((length, n), np.float64)
+    reached = np.arange(n)
+    for s in range(length):
+        links = step(s)
+        if links is None:
             break
-        best, best_iou = best_matches(here, other, iou_threshold=iou_threshold, mutual=mutual)
+        best, best_iou = links
         alive = reached >= 0
         safe = np.where(alive, reached, 0)
         index[s] = np.where(alive, best[safe] if len(best) else -1, -1)
         iou[s] = np.where(index[s] >= 0, best_iou[safe] if len(best) else 0.0, 0.0)
-        here, reached = other, index[s]
+        reached = index[s]
     return index, iou
 
 

@@ -27,7 +27,7 @@ Two steps, so a runner scores each frame once and reuses it as t-k..t+k:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -71,6 +71,26 @@ class ScoredInstances:
         r = float(self.ratios[index])
         return None if np.isnan(r) else r
 
+    @property
+    def ids(self) -> np.ndarray:
+        """(N,) int64 instance ids."""
+        return self.instances.ids
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        """N class names."""
+        return self.instances.classes
+
+    @property
+    def scores(self) -> np.ndarray:
+        """(N,) float32 detection scores."""
+        return self.instances.scores
+
+    @property
+    def pixels(self) -> np.ndarray:
+        """(N,) int64 pixels of each mask."""
+        return self.instances.masks.reshape(len(self.instances), -1).sum(axis=1, dtype=np.int64)
+
 
 def score_instances(
     instances: Instances,
@@ -112,16 +132,27 @@ def score_instances(
         evidence_px[i] = np.count_nonzero(mask & evidence[window])
         moving_px[i] = np.count_nonzero(mask & moving_evidence[window])
         pixels[i] = np.count_nonzero(mask)
+    ratios = moving_ratios(evidence_px, moving_px, pixels, min_evidence_pixels, ratio_over)
+    return ScoredInstances(instances, evidence_px, moving_px, ratios, frame_id)
+
+
+def moving_ratios(
+    evidence_pixels: np.ndarray, moving_pixels: np.ndarray, pixels: np.ndarray, min_evidence_pixels: int, ratio_over: str
+) -> np.ndarray:
+    """(N,) float64 moving ratios from each instance's pixel counts ((N,) int64 each); NaN: too little evidence.
+
+    ``ratio_over``: ``evidence`` (over the evidence pixels) or ``mask`` (over all pixels).
+    """
     if ratio_over == "evidence":
-        denominator = evidence_px
+        denominator = evidence_pixels
     elif ratio_over == "mask":
         denominator = pixels
     else:
         raise ValueError(f"unknown moving.ratio_over {ratio_over!r}")
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratios = moving_px / denominator.astype(np.float64)
-    ratios[evidence_px < min_evidence_pixels] = np.nan
-    return ScoredInstances(instances, evidence_px, moving_px, ratios, frame_id)
+        ratios = moving_pixels / denominator.astype(np.float64)
+    ratios[evidence_pixels < min_evidence_pixels] = np.nan
+    return ratios
 
 
 def match_frame(
@@ -169,21 +200,41 @@ def match_frame(
         )
         sides.append((frames, index, iou))
 
+    records = decide_instances(current, sides, moving_ratio_threshold, tracking, weighting, min_ratios)
+    accepted = np.array([r.decision == MOVING for r in records], bool)
+    mask = inst.masks[accepted].any(axis=0) if accepted.any() else np.zeros(inst.masks.shape[1:], bool)
+    return MatchResult(mask=mask, records=records)
+
+
+def decide_instances(
+    current: Any, sides: list, moving_ratio_threshold: float, tracking: bool, weighting: str = "none", min_ratios: int = 1
+) -> tuple[InstanceRecord, ...]:
+    """One record per instance of t: its matches, its track, the pooled ratio and the decision.
+
+    Args:
+        current: frame t's :class:`ScoredInstances` (or anything with its
+            ``ids``, ``classes``, ``scores``, ``pixels``, ``evidence_pixels``,
+            ``moving_pixels``, ``ratio(i)``, :mod:`datagen.stages.track_pooling`).
+        sides: per side, (frames outwards from t+-1, index (S, N), iou (S, N)) of
+            :func:`~datagen.stages.instance_links.linked_matches`; each frame likewise
+            (``ids``, ``ratio(j)``, ``frame_id``), None where absent.
+        moving_ratio_threshold: accepted when the pooled ratio is strictly above it.
+        tracking: records carry their track (``match.track_frames`` > 1).
+        weighting, min_ratios: as :func:`pooled_ratio`.
+    """
     records = []
-    accepted = np.zeros(len(inst), bool)
-    for i in range(len(inst)):
+    for i in range(len(current.classes)):
         own = current.ratio(i)
         found, found_ratios = _nearest_matches(sides, i)
         track = _track_matches(sides, i)
         mean = pooled_ratio(own, sides, i, weighting, min_ratios)
         decision = UNDECIDED if mean is None else MOVING if mean > moving_ratio_threshold else STATIC
-        accepted[i] = decision == MOVING
         records.append(
             InstanceRecord(
-                id=int(inst.ids[i]),
-                cls=inst.classes[i],
-                score=float(inst.scores[i]),
-                pixels=int(inst.masks[i].sum()),
+                id=int(current.ids[i]),
+                cls=current.classes[i],
+                score=float(current.scores[i]),
+                pixels=int(current.pixels[i]),
                 evidence_pixels=int(current.evidence_pixels[i]),
                 moving_ratio=own,
                 match_prev=found[0],
@@ -196,8 +247,7 @@ def match_frame(
                 track=tuple(track) if tracking else None,
             )
         )
-    mask = inst.masks[accepted].any(axis=0) if accepted.any() else np.zeros(inst.masks.shape[1:], bool)
-    return MatchResult(mask=mask, records=tuple(records))
+    return tuple(records)
 
 
 def pooled_ratio(
@@ -248,7 +298,7 @@ def _nearest_matches(sides: list, i: int) -> tuple[list, list]:
             found.append(None)
             ratios.append(None)
             continue
-        found.append((int(frames[0].instances.ids[j]), float(iou[0, i])))
+        found.append((int(frames[0].ids[j]), float(iou[0, i])))
         ratios.append(frames[0].ratio(j))
     return found, ratios
 
@@ -262,7 +312,7 @@ def _track_matches(sides: list, i: int) -> list[TrackMatch]:
             if j < 0:
                 break
             track.append(
-                TrackMatch(frames[s].frame_id, int(frames[s].instances.ids[j]), float(iou[s, i]), frames[s].ratio(j))
+                TrackMatch(frames[s].frame_id, int(frames[s].ids[j]), float(iou[s, i]), frames[s].ratio(j))
             )
     return track
 
