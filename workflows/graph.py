@@ -226,7 +226,9 @@ class _Builder:
         self.verify = verify
         self.digests = {s.name: stage_digest(config, s.config_sections) for s in specs}
         self.tasks: dict[TaskId, Task] = {}
-        self.chunks: dict[tuple[str, int], dict[int, tuple[int, ...]]] = {}  # (sequence, chunk_frames) -> frame -> chunk
+        self.chunks: dict[
+            tuple[str, int], dict[int, tuple[int, ...]]
+        ] = {}  # (sequence, chunk_frames) -> frame -> chunk
         self.rerun: dict[TaskId, str] = {}
         self.repaired: dict[TaskId, str] = {}
 

@@ -9,7 +9,9 @@ pure stage function of :mod:`datagen.stages`:
 | instances | frame | keyframe image (or instance PNG) | :class:`Instances` |
 | depth | frame | keyframe, temporal frames, stereo frame | :class:`DepthMaps` |
 | moving | frame | images (*), depth of t (**), instances (***) | :class:`MovingEvidence` |
-| match | frame | instances and moving of t-1, t, t+1 (t-k .. t+k) | :class:`FrameDecision` |
+| links | frame | instances and moving of t, instances of t+1 | :class:`FrameLinks` |
+| tracks | chunk | links of the chunk's frames and t-k .. t+k | records per keyframe |
+| match | frame | tracks (the chunk of t), instances of t | :class:`FrameDecision` |
 | export | frame | match of t (****) | mvobj_mask/<t>.npy, aux/<t>.json, .png (mvobj_ignore/<t>.npy) |
 | index | sequence | export of every frame | index_mask.json |
 
@@ -58,13 +60,12 @@ from typing import Any, Mapping, Optional, Sequence
 from datagen.config import PipelineConfig
 from datagen.masks.export import EXPORT_STAGE, INDEX_STAGE, compute_export, compute_index
 from datagen.masks.far_frames import far_files, far_ids, read_far_views
+from datagen.masks.match_stages import LINKS_STAGE, TRACKS_STAGE, links_spec, match_spec, tracks_spec
 from datagen.masks.stage_results import (
-    load_decision,
     load_depth,
     load_instances,
     load_json,
     load_moving,
-    save_decision,
     save_depth,
     save_instances,
     save_json,
@@ -72,13 +73,13 @@ from datagen.masks.stage_results import (
 )
 from datagen.out.summary import FrameProblem
 from datagen.run_resources import sequence_reader
-from datagen.stages.matching import decide_keyframe
-from datagen.stages.types import DepthMaps, FrameDecision, Instances, MovingEvidence
+from datagen.stages.types import DepthMaps, Instances, MovingEvidence
 from datagen.threads import run_threads
 from monorec import frame_offsets
 from workflows import SEQUENCE_SCOPE, StageInput, StageSpec
 
-STAGES = ("instances", "depth", "moving", "match", EXPORT_STAGE, INDEX_STAGE)
+STAGES = ("instances", "depth", "moving", LINKS_STAGE, TRACKS_STAGE, "match", EXPORT_STAGE, INDEX_STAGE)
+
 NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of temporal frames
 STAGE_VERSION = "1"
 # 2: the classical backend computes its sweep with OpenCV (datagen/stages/plane_sweep.py): other depths than 1.
@@ -303,16 +304,6 @@ def compute_moving(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> M
     )
 
 
-def compute_match(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> FrameDecision:
-    """Match the keyframe's instances with t-1 and t+1 (and their track to t-k, t+k) and decide each one."""
-    frames = {
-        f: (inputs[("instances", f)], ev)
-        for (s, f), ev in inputs.items()
-        if s == "moving" and ("instances", f) in inputs
-    }
-    return decide_keyframe(frames, frame_id, ctx.config.data.dilation, ctx.config.moving, ctx.config.match)
-
-
 # ------------------------------------------------------------------- specs
 
 
@@ -332,7 +323,9 @@ def mask_specs(config: PipelineConfig) -> list[StageSpec]:
         _instances_spec(),
         _depth_spec(),
         _moving_spec(config),
-        _match_spec(config),
+        links_spec(),
+        tracks_spec(config),
+        match_spec(),
         _export_spec(config),
         _index_spec(),
     ]
@@ -382,24 +375,6 @@ def _moving_spec(config: PipelineConfig) -> StageSpec:
         load_moving,
         version=STAGE_VERSION,
         source_files=moving_files,
-    )
-
-
-def _match_spec(config: PipelineConfig) -> StageSpec:
-    neighbours = match_neighbours(config)  # optional: sequence ends, failed neighbours
-    return StageSpec(
-        "match",
-        (
-            StageInput("instances"),
-            StageInput("moving"),
-            StageInput("instances", neighbours, optional=True),
-            StageInput("moving", neighbours, optional=True),
-        ),
-        ("match", "moving.min_evidence_pixels", "moving.ratio_over"),
-        compute_match,
-        save_decision,
-        load_decision,
-        version=STAGE_VERSION,
     )
 
 

@@ -14,6 +14,10 @@ Every array file is an ``.npz`` read back with ``allow_pickle=False``; per stage
   ``depth_ratio``, ``ratio_valid``, ``moving``, ``evidence``.
 * match: :func:`save_decision`, npz: ``mask`` (H, W) bool; ``aux`` 0-d str, the JSON of
   :func:`datagen.out.aux_files.aux_document` (instance records and ``neighbours``).
+* links: :func:`save_links`, npz: one key per :class:`~datagen.stages.track_pooling.FrameLinks`
+  field (``classes`` (N,) str; ``next_iou`` (N, M) float64, (N, 0) with ``has_next`` False when None).
+* tracks: :func:`save_tracks`, JSON: ``{"frames": {"<t>": {"instances": [records], "prev", "next"}}}``,
+  the records as in aux documents (:func:`datagen.out.aux_files.record_documents`).
 * export: :func:`save_json`, JSON: the export's counters, sorted keys.
 
 The match result reuses the aux document (read back with
@@ -35,11 +39,15 @@ from __future__ import annotations
 import io
 import json
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from datagen.out import aux_files
-from datagen.stages.types import DepthMaps, FrameDecision, Instances, MatchResult, MovingEvidence
+from datagen.stages.track_pooling import FrameLinks
+from datagen.stages.types import DepthMaps, FrameDecision, InstanceRecord, Instances, MatchResult, MovingEvidence
+
+ChunkDecisions = dict[int, tuple[tuple[InstanceRecord, ...], Optional[int], Optional[int]]]
 
 
 def _save_arrays(path: Path, **arrays: np.ndarray) -> None:
@@ -109,6 +117,53 @@ def load_decision(path: Path) -> FrameDecision:
     doc = json.loads(str(a["aux"]))
     result = MatchResult(a["mask"], aux_files.records_from_aux(doc))
     return FrameDecision(result, doc["neighbours"]["prev"], doc["neighbours"]["next"])
+
+
+def save_links(result: FrameLinks, path: Path) -> None:
+    """Write one frame's summary for the match (keys in the module docstring)."""
+    n = len(result.ids)
+    _save_arrays(
+        path,
+        frame_id=np.array(result.frame_id, np.int64),
+        ids=result.ids,
+        classes=np.array(result.classes, dtype=str),
+        scores=result.scores,
+        pixels=result.pixels,
+        evidence_pixels=result.evidence_pixels,
+        moving_pixels=result.moving_pixels,
+        next_iou=np.zeros((n, 0)) if result.next_iou is None else result.next_iou,
+        has_next=np.array(result.next_iou is not None),
+    )
+
+
+def load_links(path: Path) -> FrameLinks:
+    """The summary :func:`save_links` wrote."""
+    a = _load_arrays(path)
+    return FrameLinks(
+        frame_id=int(a["frame_id"]),
+        ids=a["ids"],
+        classes=tuple(str(c) for c in a["classes"]),
+        scores=a["scores"],
+        pixels=a["pixels"],
+        evidence_pixels=a["evidence_pixels"],
+        moving_pixels=a["moving_pixels"],
+        next_iou=a["next_iou"] if bool(a["has_next"]) else None,
+    )
+
+
+def save_tracks(result: ChunkDecisions, path: Path) -> None:
+    """Write a chunk's decisions: per keyframe its records and matched neighbours."""
+    frames = {
+        str(f): {"instances": aux_files.record_documents(records), "prev": prev, "next": nxt}
+        for f, (records, prev, nxt) in sorted(result.items())
+    }
+    Path(path).write_text(json.dumps({"frames": frames}, sort_keys=True))
+
+
+def load_tracks(path: Path) -> ChunkDecisions:
+    """The decisions :func:`save_tracks` wrote."""
+    doc = json.loads(Path(path).read_text())
+    return {int(f): (aux_files.records_from_aux(d), d["prev"], d["next"]) for f, d in doc["frames"].items()}
 
 
 def save_json(result: dict, path: Path) -> None:

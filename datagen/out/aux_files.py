@@ -9,7 +9,7 @@ fixed settings.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Sequence
 
 import cv2
 import numpy as np
@@ -45,7 +45,7 @@ def aux_document(
         next_frame: likewise the frame after (None at the sequence's end).
         extra: more top-level fields (e.g. backend names); must not clash.
     """
-    records = [_record(r) for r in result.records]
+    records = record_documents(result.records)
     counts = {d: sum(r["decision"] == d for r in records) for d in ("moving", "static", "undecided")}
     doc = {
         "schema_version": AUX_SCHEMA_VERSION,
@@ -63,6 +63,11 @@ def aux_document(
             raise ValueError(f"extra field {key!r} clashes with a field of the aux document")
         doc[key] = value
     return doc
+
+
+def record_documents(records: Sequence[InstanceRecord]) -> list[dict]:
+    """The ``instances`` list of an aux document: one JSON object per record (read back by :func:`records_from_aux`)."""
+    return [_record(r) for r in records]
 
 
 def _record(r: InstanceRecord) -> dict:

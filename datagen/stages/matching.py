@@ -137,7 +137,11 @@ def score_instances(
 
 
 def moving_ratios(
-    evidence_pixels: np.ndarray, moving_pixels: np.ndarray, pixels: np.ndarray, min_evidence_pixels: int, ratio_over: str
+    evidence_pixels: np.ndarray,
+    moving_pixels: np.ndarray,
+    pixels: np.ndarray,
+    min_evidence_pixels: int,
+    ratio_over: str,
 ) -> np.ndarray:
     """(N,) float64 moving ratios from each instance's pixel counts ((N,) int64 each); NaN: too little evidence.
 
@@ -207,7 +211,12 @@ def match_frame(
 
 
 def decide_instances(
-    current: Any, sides: list, moving_ratio_threshold: float, tracking: bool, weighting: str = "none", min_ratios: int = 1
+    current: Any,
+    sides: list,
+    moving_ratio_threshold: float,
+    tracking: bool,
+    weighting: str = "none",
+    min_ratios: int = 1,
 ) -> tuple[InstanceRecord, ...]:
     """One record per instance of t: its matches, its track, the pooled ratio and the decision.
 
@@ -220,7 +229,8 @@ def decide_instances(
             (``ids``, ``ratio(j)``, ``frame_id``), None where absent.
         moving_ratio_threshold: accepted when the pooled ratio is strictly above it.
         tracking: records carry their track (``match.track_frames`` > 1).
-        weighting, min_ratios: as :func:`pooled_ratio`.
+        weighting: as :func:`pooled_ratio`.
+        min_ratios: as :func:`pooled_ratio`.
     """
     records = []
     for i in range(len(current.classes)):
@@ -311,9 +321,7 @@ def _track_matches(sides: list, i: int) -> list[TrackMatch]:
             j = int(index[s, i])
             if j < 0:
                 break
-            track.append(
-                TrackMatch(frames[s].frame_id, int(frames[s].ids[j]), float(iou[s, i]), frames[s].ratio(j))
-            )
+            track.append(TrackMatch(frames[s].frame_id, int(frames[s].ids[j]), float(iou[s, i]), frames[s].ratio(j)))
     return track
 
 
