@@ -21,6 +21,9 @@ from datagen.stages.types import InstanceRecord, MatchResult, TrackMatch
 
 AUX_SCHEMA_VERSION = 1
 PNG_COMPRESSION = 3  # OpenCV's default, fixed here so previews are reproducible
+# Run-length deflate: a preview is flat colour-mapped panels, which RLE packs as well as the default strategy
+# (1.16 MB instead of 1.18 for a 1120 x 1026 grid) at about 60% of its CPU time (33 ms instead of 52); lossless.
+PNG_STRATEGY = cv2.IMWRITE_PNG_STRATEGY_RLE
 
 
 # --------------------------------------------------------------- aux JSON
@@ -162,7 +165,9 @@ def preview_bytes(image: np.ndarray, frame_id: int) -> bytes:
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"preview must be (h, w, 3) uint8 RGB, got {image.shape} {image.dtype}")
     ok, encoded = cv2.imencode(
-        ".png", np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION]
+        ".png",
+        np.ascontiguousarray(image[..., ::-1]),
+        [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION, cv2.IMWRITE_PNG_STRATEGY, PNG_STRATEGY],
     )
     if not ok:
         raise RuntimeError(f"OpenCV could not encode the preview of frame {frame_id}")

@@ -62,9 +62,14 @@ def test_specs_declare_only_the_inputs_the_config_needs():
     paper = inputs([])
     assert paper["moving"] == [("depth", (0,))]
     # t itself is required; the neighbours are optional (sequence ends, failed neighbours)
-    assert paper["match"] == [("instances", (0,)), ("moving", (0,)), ("instances", (-1, 1)), ("moving", (-1, 1))]
-    match = next(s for s in mp.mask_specs(load_pipeline_config(None, [])) if s.name == "match")
-    assert [i.optional for i in match.inputs] == [False, False, True, True]
+    assert paper["links"] == [("instances", (0,)), ("moving", (0,)), ("instances", (1,))]
+    assert paper["tracks"] == [("links", (-1, 0, 1))]
+    assert paper["match"] == [("tracks", (0,)), ("links", (0,)), ("instances", (0,))]
+    by_name = {s.name: s for s in mp.mask_specs(load_pipeline_config(None, []))}
+    assert [i.optional for i in by_name["links"].inputs] == [False, False, True]
+    assert [i.optional for i in by_name["tracks"].inputs] == [True]  # a chunk decides the frames it has
+    assert [i.optional for i in by_name["match"].inputs] == [False, False, False]
+    assert by_name["tracks"].scope == "chunk" and by_name["tracks"].chunk_frames == 16
     assert [s for s, _ in paper["export"]] == ["match", "instances", "depth", "moving"]
     improved = inputs(["moving.occlusion=static_depth", "moving.pooling=instance", "export.previews=false"])
     assert improved["moving"] == [("depth", (0,)), ("depth", (-1, 1)), ("instances", (0,))]
@@ -81,7 +86,7 @@ def test_track_pooling_and_ignore_mask_inputs():
         return {name: [(i.stage, i.offsets) for i in s.inputs] for name, s in specs.items()}
 
     track = inputs(["match.track_frames=3", "export.previews=false", "export.ignore_mask=true"])
-    assert track["match"][2:] == [("instances", (-3, -2, -1, 1, 2, 3)), ("moving", (-3, -2, -1, 1, 2, 3))]
+    assert track["tracks"] == [("links", (-3, -2, -1, 0, 1, 2, 3))]
     assert track["export"] == [("match", (0,)), ("instances", (0,))]
     cfg = load_pipeline_config(None, SIZE + ["match.track_frames=3"])
     assert mp.match_neighbours(cfg) == (-3, -2, -1, 1, 2, 3)
