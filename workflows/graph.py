@@ -304,15 +304,7 @@ class _Builder:
                 deps.append(Dep(dep.id, required=not inp.optional))
         return self._add(TaskId(stage, sequence, None), spec, deps, reason)
 
-    def _add(
-        self,
-        tid: TaskId,
-        spec: StageSpec,
-        deps: list[Dep],
-        reason: Optional[str],
-        sources: str = "",
-        frames: tuple[int, ...] = (),
-    ) -> Task:
+    def _add(self, tid: TaskId, spec: StageSpec, deps: list, reason: Optional[str], sources="", frames=()) -> Task:
         inputs = [(d.id.stage, d.id.frame, self.tasks[d.id].key) for d in deps]
         key = task_key(spec.name, spec.version, self.digests[spec.name], self.dataset_id, inputs, sources)
         path = result_path(self.work_dir, tid.sequence, spec.name, tid.frame, key, spec.suffix)

@@ -89,7 +89,7 @@ class ScoredInstances:
     @property
     def pixels(self) -> np.ndarray:
         """(N,) int64 pixels of each mask."""
-        return self.instances.masks.reshape(len(self.instances), -1).sum(axis=1, dtype=np.int64)
+        return np.count_nonzero(self.instances.masks, axis=(1, 2)).astype(np.int64)
 
 
 def score_instances(

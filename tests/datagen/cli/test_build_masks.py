@@ -42,7 +42,16 @@ def test_official_layout(small_masks):
         summary["frames"] == FRAMES
         and summary["instances"] == summary["accepted"] + summary["static"] + summary["undecided"]
     )
-    assert set(summary["stage_seconds_per_frame"]) == {"instances", "depth", "moving", "match", "export", "index"}
+    assert set(summary["stage_seconds_per_frame"]) == {
+        "instances",
+        "depth",
+        "moving",
+        "links",
+        "tracks",
+        "match",
+        "export",
+        "index",
+    }
     assert summary["failures"] == [] and summary["info"]["status"] == "ok"
 
 
