@@ -9,9 +9,8 @@ into :class:`Task` objects in dependency order. It
   is simply absent. An optional input that exists is a dependency the task
   can do without at run time (``Dep.required`` False: see
   :func:`workflows.task_runner.execute_task`). A per-chunk task takes the
-  inputs of each of its frames (:func:`chunks` cuts a sequence's planned
-  frames), and a frame task that consumes a per-chunk stage depends on the
-  chunk holding its frame;
+  inputs of each of its frames, and a frame task that consumes a per-chunk
+  stage depends on the chunk holding its frame (:mod:`workflows.chunks`);
 * computes every task's cache key, chained through its inputs' keys and,
   for frame stages that declare ``source_files``, the fingerprint of those
   files (``sources``), and for units with a ``SequencePlan.identities``
@@ -30,6 +29,7 @@ Executors (:mod:`workflows.graph_runners`) run the graph on dask or in-process.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
@@ -44,6 +44,7 @@ from workflows.cache import (
     task_key,
     verify_entry,
 )
+from workflows.chunks import chunk_index, frames_inputs, within_tag
 from workflows.errors import RunOptionsError
 from workflows.plan import RunPlan
 from workflows.stage import CHUNK_SCOPE, FRAME_SCOPE, SEQUENCE_SCOPE, StageSpec
@@ -78,10 +79,13 @@ class Dep:
         id: the task depended on.
         required: False for an optional input: when it fails or is skipped
             the task still runs without it, and its result is partial.
+        within: for a dep on a per-chunk task, the frames of the chunk the
+            task reads: it is partial only where one of them is (else ()).
     """
 
     id: TaskId
     required: bool = True
+    within: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,7 @@ class Task:
         state: ``pending``, ``cached`` or ``skipped`` at build time.
         force: recompute even if the file exists (``--force``).
         reason: why it is skipped (build time), else None.
-        frames: a per-chunk task's frames (its id names the first), else ().
+        frames, frame_deps: a per-chunk task's frames (its id names the first) and each one's deps (indices).
     """
 
     id: TaskId
@@ -107,6 +111,7 @@ class Task:
     force: bool = False
     reason: Optional[str] = None
     frames: tuple[int, ...] = ()
+    frame_deps: tuple[tuple[int, ...], ...] = ()
 
 
 @dataclass
@@ -226,9 +231,7 @@ class _Builder:
         self.verify = verify
         self.digests = {s.name: stage_digest(config, s.config_sections) for s in specs}
         self.tasks: dict[TaskId, Task] = {}
-        self.chunks: dict[
-            tuple[str, int], dict[int, tuple[int, ...]]
-        ] = {}  # (sequence, chunk_frames) -> frame -> chunk
+        self.chunks: dict = {}  # (sequence, chunk_frames) -> frame -> chunk (workflows.chunks.chunk_index)
         self.rerun: dict[TaskId, str] = {}
         self.repaired: dict[TaskId, str] = {}
 
@@ -237,7 +240,7 @@ class _Builder:
         if tid in self.tasks:
             return self.tasks[tid]
         spec = self.specs[stage]
-        deps, reason = self._input_deps(spec, sequence, available, (frame,))
+        deps, reason, _ = self._input_deps(spec, sequence, available, (frame,))
         sources = ""
         if self.sources is not None and spec.source_files is not None and reason is None:
             sources = self.sources(spec, sequence, frame)
@@ -246,27 +249,23 @@ class _Builder:
 
     def chunk_task(self, stage: str, sequence: str, available: frozenset, frames: tuple[int, ...]) -> Task:
         tid = TaskId(stage, sequence, frames[0])
-        if tid in self.tasks:
-            return self.tasks[tid]
-        spec = self.specs[stage]
-        deps, reason = self._input_deps(spec, sequence, available, frames)
-        return self._add(tid, spec, deps, reason, frames=frames)
+        if tid not in self.tasks:
+            deps, reason, per_frame = self._input_deps(self.specs[stage], sequence, available, frames)
+            task = self._add(tid, self.specs[stage], deps, reason, frames=frames)
+            self.tasks[tid] = dataclasses.replace(task, frame_deps=per_frame)
+        return self.tasks[tid]
 
     def chunk_of(self, stage: str, sequence: str, frame: int) -> Optional[tuple[int, ...]]:
         """The planned frames of the chunk of per-chunk ``stage`` that holds ``frame`` (None: none does)."""
-        cut = (sequence, self.specs[stage].chunk_frames)
-        if cut not in self.chunks:
-            seq = next(s for s in self.plan.sequences if s.name == sequence)
-            self.chunks[cut] = {f: c for c in chunks(seq.frames, cut[1]) for f in c}
-        return self.chunks[cut].get(frame)
+        return chunk_index(self.chunks, self.plan, sequence, self.specs[stage].chunk_frames).get(frame)
 
-    def _input_deps(
-        self, spec: StageSpec, sequence: str, available: frozenset, frames: tuple[int, ...]
-    ) -> tuple[list[Dep], Optional[str]]:
-        """The deps of a task over ``frames`` (one frame, or a chunk's), and why it is skipped (None: it is not)."""
+    def _input_deps(self, spec: StageSpec, sequence: str, available: frozenset, frames: tuple[int, ...]):
+        """A task's deps over ``frames`` (one, or a chunk's); why it is skipped (or None); each frame's dep indices."""
         deps: dict[TaskId, Dep] = {}  # a chunk's frames share inputs: each dep once, in first-seen order
+        per_frame: list[list[TaskId]] = []
         reason = None
         for frame in frames:
+            per_frame.append([])
             for inp in spec.inputs:
                 for offset in inp.offsets:
                     other = frame + offset * self.plan.dilation
@@ -276,8 +275,12 @@ class _Builder:
                         if not inp.optional and reason is None:
                             reason = why or f"{dep.id.label} is skipped"
                         continue
-                    deps.setdefault(dep.id, Dep(dep.id, required=not inp.optional))
-        return list(deps.values()), reason
+                    known = deps.get(dep.id, Dep(dep.id, not inp.optional))
+                    within = (*known.within, other) if dep.frames else ()
+                    deps[dep.id] = Dep(dep.id, known.required or not inp.optional, within)
+                    per_frame[-1].append(dep.id)
+        index = {tid: i for i, tid in enumerate(deps)}
+        return list(deps.values()), reason, tuple(tuple(index[t] for t in ids) for ids in per_frame)
 
     def _dep_task(self, stage: str, sequence: str, available: frozenset, frame: int) -> tuple[Optional[Task], str]:
         """The task of ``stage`` that serves ``frame`` (a frame's, or its chunk's), or None and why there is none."""
@@ -305,7 +308,7 @@ class _Builder:
         return self._add(TaskId(stage, sequence, None), spec, deps, reason)
 
     def _add(self, tid: TaskId, spec: StageSpec, deps: list, reason: Optional[str], sources="", frames=()) -> Task:
-        inputs = [(d.id.stage, d.id.frame, self.tasks[d.id].key) for d in deps]
+        inputs = [(d.id.stage, d.id.frame, self._key_for(d)) for d in deps]
         key = task_key(spec.name, spec.version, self.digests[spec.name], self.dataset_id, inputs, sources)
         path = result_path(self.work_dir, tid.sequence, spec.name, tid.frame, key, spec.suffix)
         force = spec.name in self.forced
@@ -321,6 +324,15 @@ class _Builder:
         task = Task(tid, key, path, tuple(deps), state, force, reason, frames)
         self.tasks[tid] = task
         return task
+
+    def _key_for(self, dep: Dep) -> str:
+        """The key a dep adds to its consumer's: a chunk's only through the inputs of the frames it reads."""
+        task = self.tasks[dep.id]
+        if not dep.within:
+            return task.key
+        inputs = [(d.stage, d.frame, self.tasks[d].key) for d in frames_inputs(task, dep.within)]
+        spec = self.specs[dep.id.stage]  # the chunk's stage, version and config: its code and settings count
+        return task_key(spec.name, spec.version, self.digests[spec.name], self.dataset_id, inputs, within_tag(dep))
 
     def _check(self, tid: TaskId, spec: StageSpec, path: Path) -> Optional[str]:
         """Why a cached result must be computed again (None: it is current)."""
@@ -406,12 +418,6 @@ def build_graph(
     graph.rerun = {t: why for t, why in builder.rerun.items() if t in graph.tasks}
     graph.repaired = {t: why for t, why in builder.repaired.items() if t in graph.tasks}
     return graph
-
-
-def chunks(frames: Sequence[int], size: int) -> list[tuple[int, ...]]:
-    """``frames`` (a sequence's planned frames, in order) cut into runs of ``size`` (the last may be shorter)."""
-    ordered = tuple(frames)
-    return [ordered[i : i + size] for i in range(0, len(ordered), size)]
 
 
 def _unit_identity(plan: RunPlan, sequence: str, frame: int) -> str:

@@ -98,7 +98,9 @@ class StageSpec:
             serial barrier. A per-frame stage that consumes a per-chunk one
             gets the result of the chunk holding ``t + offset`` under
             ``(stage, first frame of that chunk)``; the task's id names that
-            first frame.
+            first frame. What a chunk gives for a frame must depend only on
+            that frame's inputs: a consumer's cache key (and whether it is
+            partial) follows those, not the whole chunk's.
         chunk_frames: planned frames per chunk (per-chunk stages only).
         version: bump it when the stage's code changes its results, so that
             cached results of the old code are not reused.

@@ -73,6 +73,8 @@ class Outcome:
             (consumers check their inputs against it); None for results
             known at build time (their checksum file is read instead).
         corrupt: for a failure caused by corrupt inputs, the cache files at fault.
+        partial_frames: of a partial per-chunk task, the frames whose own
+            inputs fell short (its consumers of other frames are complete).
     """
 
     id: TaskId
@@ -87,6 +89,7 @@ class Outcome:
     partial: bool = False
     checksum: Optional[str] = None
     corrupt: tuple[str, ...] = ()
+    partial_frames: tuple[int, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -139,11 +142,12 @@ class TaskCall:
     force: bool
     deps: tuple[Dep, ...]
     frames: tuple[int, ...] = ()  # a per-chunk task's frames
+    frame_deps: tuple[tuple[int, ...], ...] = ()  # and the deps of each (indices into deps)
 
     @staticmethod
     def of(task: Task) -> "TaskCall":
         """The call that runs ``task``."""
-        return TaskCall(task.id, str(task.path), task.force, task.deps, task.frames)
+        return TaskCall(task.id, str(task.path), task.force, task.deps, task.frames, task.frame_deps)
 
 
 class LazyInputs(Mapping):
@@ -203,16 +207,19 @@ def execute_task(context: Any, call: TaskCall, specs: Mapping[str, StageSpec], r
     start = time.time()
     here = worker_name()
     paths: dict[tuple[str, Optional[int]], tuple[Path, Optional[str]]] = {}
-    partial = False
+    lacking = []  # per dep: the result is partial because of it
     for dep, outcome in zip(call.deps, deps, strict=True):
         if outcome.ok and outcome.path is not None:
             paths[(dep.id.stage, dep.id.frame)] = (Path(outcome.path), outcome.checksum)
-            partial = partial or outcome.partial
+            # A chunk's result is partial for some of its frames only: those are what count.
+            lacking.append(bool(set(dep.within) & set(outcome.partial_frames)) if dep.within else outcome.partial)
         elif dep.required:
             why = f"{dep.id.label} {outcome.status}"
             return Outcome(call.id, SKIPPED, started=start, finished=start, worker=here, reason=why)
         else:
-            partial = True  # an optional input failed or was skipped: go on without it
+            lacking.append(True)  # an optional input failed or was skipped: go on without it
+    partial = any(lacking)
+    partial_frames = tuple(f for f, ids in zip(call.frames, call.frame_deps) if any(lacking[i] for i in ids))
     final = Path(call.path)
     if not call.force and is_cached(final):
         # A rescheduled task (its worker died after saving) or a concurrent
@@ -229,8 +236,18 @@ def execute_task(context: Any, call: TaskCall, specs: Mapping[str, StageSpec], r
                 where = call.frames if spec.scope == CHUNK_SCOPE else call.id.frame
                 result = spec.compute(context, call.id.sequence, where, inputs)
             digest = save_result(spec, result, target, checksum_file=not partial)
+            done = time.time()
             return Outcome(
-                call.id, COMPUTED, str(target), start, time.time(), attempt, here, partial=partial, checksum=digest
+                call.id,
+                COMPUTED,
+                str(target),
+                start,
+                done,
+                attempt,
+                here,
+                partial=partial,
+                checksum=digest,
+                partial_frames=partial_frames,
             )
         except CorruptCacheEntry as exc:  # an input is damaged: retrying cannot help, recomputing it can
             error = ErrorInfo.from_exception(exc)

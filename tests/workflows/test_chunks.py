@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 from toy_data import toy_config
 
-from workflows.graph import TaskId, build_graph, chunks, stage_order
+from workflows.chunks import chunks
+from workflows.graph import TaskId, build_graph, stage_order
 from workflows.graph_runners import run_in_process
 from workflows.plan import RunPlan, SequencePlan
 from workflows.stage import StageInput, StageSpec
@@ -103,3 +105,20 @@ def test_scope_rules():
     seq_on_chunk = StageSpec("s", (StageInput("c"),), (), _chunk_sum, _save, _load, scope="sequence")
     with pytest.raises(ValueError, match="cannot consume per-chunk"):
         stage_order([*specs(), seq_on_chunk])
+
+
+def _fails_at_zero(ctx, seq, frame, inputs):
+    if frame == 0:
+        raise RuntimeError("frame 0 is broken")
+    return frame * 10
+
+
+def test_a_chunk_is_partial_only_for_the_frames_whose_inputs_failed(tmp_path):
+    broken = [dataclasses.replace(specs()[0], compute=_fails_at_zero), *specs()[1:]]
+    g = build_graph(broken, plan(range(0, 4), range(4)), CFG, "/ds", tmp_path)
+    outcomes = run_in_process(g, None, {s.name: s for s in broken}, 0, False, lambda o: None)
+    chunk = outcomes[TaskId("c", "00", 0)]
+    assert chunk.partial and chunk.partial_frames == (0,)  # frame 1 reads a of 1 and 2, both fine
+    assert outcomes[TaskId("b", "00", 0)].partial
+    assert not outcomes[TaskId("b", "00", 1)].partial and outcomes[TaskId("b", "00", 1)].status == COMPUTED
+    assert not outcomes[TaskId("c", "00", 2)].partial
