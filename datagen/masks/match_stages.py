@@ -85,7 +85,7 @@ def tracks_spec(config: PipelineConfig) -> StageSpec:
         compute_tracks,
         save_tracks,
         load_tracks,
-        suffix=".json",
+        suffix=".txt",
         scope=CHUNK_SCOPE,
         chunk_frames=TRACK_CHUNK_FRAMES,
         version=STAGE_VERSION,

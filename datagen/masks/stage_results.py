@@ -16,8 +16,8 @@ Every array file is an ``.npz`` read back with ``allow_pickle=False``; per stage
   :func:`datagen.out.aux_files.aux_document` (instance records and ``neighbours``).
 * links: :func:`save_links`, npz: one key per :class:`~datagen.stages.track_pooling.FrameLinks`
   field (``classes`` (N,) str; ``next_iou`` (N, M) float64, (N, 0) with ``has_next`` False when None).
-* tracks: :func:`save_tracks`, JSON: ``{"frames": {"<t>": {"instances": [records], "prev", "next"}}}``,
-  the records as in aux documents (:func:`datagen.out.aux_files.record_documents`).
+* tracks: :func:`save_tracks`, text: one line per keyframe, ``<t>`` TAB the JSON ``{"instances": [records],
+  "prev", "next"}``, the records as in aux documents (:func:`datagen.out.aux_files.record_documents`).
 * export: :func:`save_json`, JSON: the export's counters, sorted keys.
 
 The match result reuses the aux document (read back with
@@ -39,7 +39,7 @@ from __future__ import annotations
 import io
 import json
 from pathlib import Path
-from typing import Optional
+from typing import Iterator, Mapping, Optional
 
 import numpy as np
 
@@ -152,18 +152,34 @@ def load_links(path: Path) -> FrameLinks:
 
 
 def save_tracks(result: ChunkDecisions, path: Path) -> None:
-    """Write a chunk's decisions: per keyframe its records and matched neighbours."""
-    frames = {
-        str(f): {"instances": aux_files.record_documents(records), "prev": prev, "next": nxt}
+    """Write a chunk's decisions: per keyframe, one line: ``<t>``, a tab, the JSON of its records and neighbours."""
+    lines = [
+        f"{f}\t" + json.dumps({"instances": aux_files.record_documents(records), "prev": prev, "next": nxt})
         for f, (records, prev, nxt) in sorted(result.items())
-    }
-    Path(path).write_text(json.dumps({"frames": frames}, sort_keys=True))
+    ]
+    Path(path).write_text("".join(line + "\n" for line in lines))
 
 
-def load_tracks(path: Path) -> ChunkDecisions:
-    """The decisions :func:`save_tracks` wrote."""
-    doc = json.loads(Path(path).read_text())
-    return {int(f): (aux_files.records_from_aux(d), d["prev"], d["next"]) for f, d in doc["frames"].items()}
+def load_tracks(path: Path) -> Mapping[int, tuple]:
+    """The decisions :func:`save_tracks` wrote; a keyframe's line is parsed when it is read (each reads its own)."""
+    return _TrackLines(Path(path).read_text())
+
+
+class _TrackLines(Mapping):
+    """keyframe -> (records, previous, next), from the lines of a tracks file, each parsed on first read."""
+
+    def __init__(self, text: str):
+        self._lines = dict(line.split("\t", 1) for line in text.splitlines())
+
+    def __getitem__(self, frame: int) -> tuple:
+        doc = json.loads(self._lines[str(frame)])
+        return aux_files.records_from_aux(doc), doc["prev"], doc["next"]
+
+    def __iter__(self) -> Iterator[int]:
+        return (int(f) for f in self._lines)
+
+    def __len__(self) -> int:
+        return len(self._lines)
 
 
 def save_json(result: dict, path: Path) -> None:
