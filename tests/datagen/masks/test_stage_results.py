@@ -1,5 +1,7 @@
 """Cache files of the build-masks stages: each result type round-trips, at exactly the path given."""
 
+import dataclasses
+
 import numpy as np
 
 from datagen.masks import stage_results as sio
@@ -45,3 +47,23 @@ def test_same_result_same_bytes(tmp_path):
     sio.save_depth(depth, tmp_path / "a")
     sio.save_depth(depth, tmp_path / "b")
     assert (tmp_path / "a").read_bytes() == (tmp_path / "b").read_bytes()
+
+
+def test_links_and_tracks_roundtrip(tmp_path):
+    from datagen.stages.track_pooling import FrameLinks
+    from datagen.stages.types import TrackMatch
+
+    ints = np.array([5, 0], np.int64)
+    links = FrameLinks(7, np.array([3, 9]), ("car", "car"), np.array([1, 0.5], np.float32), ints, ints, ints)
+    for nxt in (None, np.array([[0.25, 0.0, 1 / 3], [0.0, 0.7, 0.0]])):
+        given = dataclasses.replace(links, next_iou=nxt)
+        back = _roundtrip(tmp_path, given, sio.save_links, sio.load_links, "l.npz")
+        assert back.frame_id == 7 and back.classes == ("car", "car") and np.array_equal(back.ids, links.ids)
+        assert (back.next_iou is None) if nxt is None else np.array_equal(back.next_iou, nxt)
+    empty = FrameLinks(2, np.zeros(0, np.int64), (), np.zeros(0, np.float32), *(np.zeros(0, np.int64),) * 3)
+    assert _roundtrip(tmp_path, empty, sio.save_links, sio.load_links, "e.npz").classes == ()
+    track = (TrackMatch(5, 2, 0.5, None), TrackMatch(6, 4, 1 / 3, 0.25))
+    rec = InstanceRecord(3, "car", 1.0, 7, 6, 0.5, (1001, 0.8), None, 0.45, "moving", 3, 0.4, None, track)
+    chunk = {4: ((rec,), 3, 5), 7: ((), None, None)}
+    back = _roundtrip(tmp_path, chunk, sio.save_tracks, sio.load_tracks, "t.txt")
+    assert sorted(back) == [4, 7] and back[4] == chunk[4] and back[7] == chunk[7]
