@@ -169,6 +169,8 @@ def test_a_threshold_change_recomputes_moving_match_and_export_only(synth, refer
         "instances": {"cached": all_frames},
         "depth": {"cached": all_frames},
         "moving": {"computed": all_frames},
+        "links": {"computed": all_frames},  # the match's per-frame summaries
+        "tracks": {"computed": {0}},  # and its one chunk of decisions (frames 0 .. 7)
         "match": {"computed": all_frames},
         "export": {"computed": all_frames},
         "index": {"computed": {None}},
