@@ -41,6 +41,7 @@ from datagen.config import load_pipeline_config
 from datagen.masks.pipeline import mask_specs
 from datagen.synth import synthesize
 from workflows.cache import read_manifest
+from workflows.chunks import chunks
 
 REPO = Path(__file__).resolve().parents[3]
 TESTS = REPO / "tests"
@@ -265,7 +266,8 @@ def _expected(direct: dict[str, set], config) -> dict[str, set]:
     """Frames each frame stage must recompute: those reading the file, then down the stage inputs."""
     hit: dict[str, set] = {}
     for spec in mask_specs(config):
-        if spec.scope != "frame":
+        # A chunk stage counts per frame too: a consumer of frame t is keyed by what the chunk read for t.
+        if spec.scope == "sequence":
             continue
         frames = set(direct.get(spec.name, ()))
         for inp in spec.inputs:
@@ -274,6 +276,12 @@ def _expected(direct: dict[str, set], config) -> dict[str, set]:
             }
         hit[spec.name] = frames
     return hit
+
+
+def _chunks_hit(expected: dict[str, set], config) -> set:
+    """The first frames of the tracks chunks that recompute: those holding a frame whose inputs changed."""
+    spec = next(s for s in mask_specs(config) if s.scope == "chunk")
+    return {c[0] for c in chunks(range(FRAMES), spec.chunk_frames) if set(c) & expected[spec.name]}
 
 
 def _computed(work: Path) -> dict[str, set]:
@@ -300,14 +308,20 @@ def test_rewriting_a_dataset_file_recomputes_the_frames_that_read_it(synth, tmp_
     assert expected["instances"] == set()
     if REWRITTEN - far - config.match.track_frames > 0:
         assert min(expected["match"]) > 0  # frame 0 is untouched
-    assert _computed(work) == {**{s: expected[s] for s in ("depth", "moving", "match", "export")}, "index": {None}}
+    frame_stages = ("depth", "moving", "links", "match", "export")
+    assert _computed(work) == {
+        **{s: expected[s] for s in frame_stages},
+        "tracks": _chunks_hit(expected, config),
+        "index": {None},
+    }
 
     # an instance PNG: that frame's instances, then what consumes them
     _rewrite_png(seq / "instances" / "000002.png")
     assert main(_argv(dataset, out, "--workers", "0")) == 0
     expected = _expected({"instances": {2}}, config)
     assert _computed(work) == {
-        **{s: expected[s] for s in ("instances", "moving", "match", "export") if expected[s]},
+        **{s: expected[s] for s in ("instances", "moving", "links", "match", "export") if expected[s]},
+        "tracks": _chunks_hit(expected, config),
         "index": {None},
     }
 
