@@ -27,8 +27,10 @@ PathLike = Union[str, "os.PathLike[str]"]
 TEMP_TAG = ".tmp"
 RANDOM_HEX = 12  # hex digits of randomness in a temporary name
 HASH_BLOCK = 1 << 22  # bytes read at a time when hashing a file
-# ".<final name>.<pid><random>.tmp" plus the final name's suffix (np.savez and h5py want theirs).
-TEMP_FILE = re.compile(r"^\..+\.tmp(\.[A-Za-z0-9]+)?$")
+# ".<final name>.<pid><random>.tmp" plus the final name's suffix (np.savez and h5py want theirs); also the older
+# ".<final name>.<pid>.<hex>.tmp" and the engine's ".<final name>.partial.tmp<suffix>"
+# (workflows.cache.partial_path). Only these: a user's ".notes.tmp" is not the project's and is never deleted.
+TEMP_FILE = re.compile(r"^\..+(\.[0-9]+\.?[0-9a-f]{3,}|\.[0-9a-f]{8,}|\.partial)\.tmp(\.[A-Za-z0-9]+)?$")
 
 
 def temp_path_for(final: PathLike, suffix: Optional[str] = None) -> Path:
@@ -114,9 +116,17 @@ def write_text_atomic(final: PathLike, text: str) -> Path:
     return write_bytes_atomic(final, text.encode("utf-8"))
 
 
-def write_json_atomic(final: PathLike, obj: Any) -> Path:
-    """Write ``obj`` as indented JSON (keys in insertion order) to ``final`` atomically."""
-    return write_text_atomic(final, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+def write_json_atomic(final: PathLike, obj: Any, indent: int = 2) -> Path:
+    """Write ``obj`` as indented JSON (keys in insertion order) to ``final`` atomically.
+
+    Strict JSON: a NaN or infinity is refused (``ValueError`` naming ``final``)
+    instead of written as the bare ``NaN`` that JSON readers reject.
+    """
+    try:
+        text = json.dumps(obj, indent=indent, sort_keys=False, allow_nan=False)
+    except ValueError as exc:
+        raise ValueError(f"{final}: refusing to write NaN or infinity as JSON ({exc})") from None
+    return write_text_atomic(final, text + "\n")
 
 
 def sha256_file(path: PathLike) -> str:
@@ -128,13 +138,25 @@ def sha256_file(path: PathLike) -> str:
     return digest.hexdigest()
 
 
-def remove_temp_files(*roots: PathLike) -> int:
-    """Delete the hidden temporary files of killed writers under ``roots``; return how many."""
+def remove_temp_files(*roots: PathLike, recursive: bool = True) -> int:
+    """Delete the hidden temporary files of killed writers (names :data:`TEMP_FILE` matches) in ``roots``.
+
+    Args:
+        roots: folders to clear; missing ones are skipped. Symlinked folders
+            below a root are not entered.
+        recursive: also clear every folder below each root (False: the
+            roots' own files only, for a folder that also holds a user's).
+
+    Returns:
+        How many files were deleted.
+    """
     removed = 0
     for root in roots:
         if not Path(root).is_dir():
             continue
-        for folder, _, names in os.walk(root):
+        for folder, subfolders, names in os.walk(root):
+            if not recursive:
+                subfolders.clear()
             for name in names:
                 if TEMP_FILE.match(name):
                     with contextlib.suppress(FileNotFoundError):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional, Sequence, Union
 
-from base import load_config, section, setting
+from base import image_size_problem, load_config, section, setting
 from datagen.out.names import AUX_DIR, IGNORE_DIR
 from datagen.tum_config import TumMonoConfig, TumRgbdConfig
 from monorec import CostVolumeConfig, RuntimeConfig
@@ -45,7 +45,9 @@ class DataConfig:
     layout: Literal["kitti", "custom", "tum-rgbd", "tum-mono"] = setting(
         "kitti", "dataset folder layout (tum-rgbd, tum-mono: docs/tum.md)"
     )
-    target_size: tuple[int, int] = setting((256, 512), "H, W of every image the pipeline sees (multiples of 32)")
+    target_size: tuple[int, int] = setting(
+        (256, 512), "H, W of every image the pipeline sees (multiples of 32, each side at most 8192)"
+    )
     left_dir: str = setting("image_2", "KITTI: left colour images")
     right_dir: str = setting("image_3", "KITTI: right colour images")
     poses: str = setting("poses", "KITTI: folder under the dataset root with <seq>.txt (e.g. poses_dvso)")
@@ -63,10 +65,10 @@ class DataConfig:
 
     def check(self) -> list[tuple[str, str]]:
         """Errors beyond the per-key bounds: ``(key, message)`` pairs, empty when the section is valid."""
-        h, w = self.target_size
         errors = []
-        if h <= 0 or w <= 0 or h % 32 or w % 32:
-            errors.append(("target_size", f"must be positive multiples of 32, got {list(self.target_size)}"))
+        size_problem = image_size_problem(self.target_size)  # positive multiples of 32, each side <= 8192 px
+        if size_problem is not None:
+            errors.append(("target_size", size_problem))
         if self.frame_count % 2:
             errors.append(
                 ("frame_count", f"must be even (frames before and after the keyframe), got {self.frame_count}")
@@ -370,6 +372,8 @@ class MatchConfig:
         False,
         "a match must be mutual: the instance is also its match's best same-class instance (paper: best only)",
     )
+    weighting: Literal["none", "iou"] = setting("none", "track pooling: none (mean, paper) or iou (link IoU weights)")
+    min_ratios: int = setting(1, "fewer ratios on the instance and its track: undecided (1: paper)", ge=1)
 
 
 @dataclass(frozen=True)

@@ -74,7 +74,7 @@ from datagen.masks.stage_results import (
 from datagen.out.summary import FrameProblem
 from datagen.run_resources import sequence_reader
 from datagen.stages.types import DepthMaps, Instances, MovingEvidence
-from datagen.threads import run_threads
+from datagen.threads import fixed_threads, run_threads
 from monorec import frame_offsets
 from workflows import SEQUENCE_SCOPE, StageInput, StageSpec
 
@@ -84,6 +84,7 @@ NEIGHBOUR_STAGE = "neighbours"  # the "stage" named in a skip for lack of tempor
 STAGE_VERSION = "1"
 # 2: the classical backend computes its sweep with OpenCV (datagen/stages/plane_sweep.py): other depths than 1.
 DEPTH_STAGE_VERSION = "2"
+INSTANCES_STAGE_VERSION = "2"  # 2: the cache file holds the masks' bits packed (datagen/masks/stage_results.py)
 EXPORT_VERSION = "2"  # 2: one export task per frame, results list the files written
 
 
@@ -249,9 +250,13 @@ def depth_model(ctx: Any) -> Any:
 # ------------------------------------------------------------------ stages
 
 
-@run_threads
 def compute_instances(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> Instances:
-    """Instances of the keyframe (files or Mask R-CNN backend)."""
+    """Instances of the keyframe (files or Mask R-CNN backend).
+
+    Only Mask R-CNN runs with ``workflow.threads``: the files backend is
+    numpy and PIL, whose results no thread count changes, and setting the
+    count would import torch (seconds) in a task that needs none.
+    """
     cfg = ctx.config
     reader = sequence_reader(ctx, sequence)
     if cfg.instances.backend == "files":
@@ -259,23 +264,29 @@ def compute_instances(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -
 
         return FileInstances.from_reader(reader, cfg.instances)(frame_id)
     if cfg.instances.backend == "maskrcnn":
-        return maskrcnn_model(ctx)([reader.read_image(frame_id)])[0]
+        with fixed_threads(cfg.workflow.threads):
+            return maskrcnn_model(ctx)([reader.read_image(frame_id)])[0]
     raise ValueError(f"unknown instances.backend {cfg.instances.backend!r}")
 
 
-@run_threads
 def compute_depth(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> DepthMaps:
-    """D_t and D_t^S of the keyframe (classical or monorec backend)."""
+    """D_t and D_t^S of the keyframe (classical or monorec backend), with ``workflow.threads``.
+
+    The classical backend is OpenCV and numpy: only OpenCV's thread count is
+    set, so that a worker's first depth task does not import torch.
+    """
     cfg = ctx.config
     views = read_views(sequence_reader(ctx, sequence), frame_id, cfg)
     if cfg.depth.backend == "classical":
         from datagen.stages.depth_classical import classical_depth
 
-        return classical_depth(views, cfg.cost_volume, cfg.depth.classical, ctx.device)
+        with fixed_threads(cfg.workflow.threads, with_torch=False):
+            return classical_depth(views, cfg.cost_volume, cfg.depth.classical, ctx.device)
     if cfg.depth.backend == "monorec":
         from datagen.stages.depth_monorec import monorec_depth
 
-        return monorec_depth(views, depth_model(ctx))
+        with fixed_threads(cfg.workflow.threads):
+            return monorec_depth(views, depth_model(ctx))
     raise ValueError(f"unknown depth.backend {cfg.depth.backend!r}")
 
 
@@ -339,7 +350,7 @@ def _instances_spec() -> StageSpec:
         compute_instances,
         save_instances,
         load_instances,
-        version=STAGE_VERSION,
+        version=INSTANCES_STAGE_VERSION,
         source_files=instance_files,
     )
 

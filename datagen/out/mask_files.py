@@ -17,6 +17,7 @@ import numpy as np
 
 from base import write_bytes_atomic
 from datagen.out.json_text import read_json
+from datagen.out.record import WRITTEN
 from datagen.out.names import PathLike, frame_file_name, ignore_path, index_mask_path, mask_dir, mask_path
 
 # ------------------------------------------------------------------ masks
@@ -97,6 +98,23 @@ def load_mask_file(path: PathLike) -> np.ndarray:
     return mask.astype(bool, copy=False)
 
 
+def recorded_masks(out: PathLike, sequence: str, recorded: Mapping[str, Mapping], config_hash: str) -> dict[int, Path]:
+    """Frame id -> mask file of the masks the record lists as written by the run of ``config_hash``.
+
+    Args:
+        out: the output folder.
+        sequence: the sequence.
+        recorded: OUT's record (name -> entry with ``state`` and ``config_hash``, :mod:`datagen.out.record`).
+        config_hash: the run's config hash.
+    """
+    found = {}
+    for frame_id, path in list_masks(out, sequence).items():
+        entry = recorded.get(path.relative_to(Path(out)).as_posix())
+        if entry is not None and entry.get("state") == WRITTEN and entry.get("config_hash") == config_hash:
+            found[frame_id] = path
+    return found
+
+
 def list_masks(out: PathLike, sequence: str) -> dict[int, Path]:
     """Frame id -> mask file for every ``mvobj_mask/<frame>.npy`` of a sequence, by frame id."""
     folder = mask_dir(out, sequence)
@@ -127,7 +145,7 @@ def index_mask_bytes(has_moving_object: Mapping[int, bool]) -> bytes:
         frame_file_name(frame_id, "")  # validates the id
         entries[str(frame_id)] = bool(has_moving_object[frame_id])
     # Not canonical_json: its sort_keys would order "10" before "9".
-    return (json.dumps(entries, indent=1) + "\n").encode()
+    return (json.dumps(entries, indent=1, allow_nan=False) + "\n").encode()
 
 
 def read_index_mask(out: PathLike, sequence: str) -> dict[int, bool]:
