@@ -1,4 +1,4 @@
-"""The task graph: one task per (sequence, frame, stage) plus per-sequence tasks.
+"""The task graph: one task per (sequence, frame, stage) plus per-sequence and per-chunk tasks.
 
 :func:`build_graph` turns ``StageSpec`` declarations and a :class:`RunPlan`
 into :class:`Task` objects in dependency order. It
@@ -8,7 +8,9 @@ into :class:`Task` objects in dependency order. It
   task is skipped, skips the task (and what depends on it); an optional one
   is simply absent. An optional input that exists is a dependency the task
   can do without at run time (``Dep.required`` False: see
-  :func:`workflows.task_runner.execute_task`);
+  :func:`workflows.task_runner.execute_task`). A per-chunk task takes the
+  inputs of each of its frames, and a frame task that consumes a per-chunk
+  stage depends on the chunk holding its frame (:mod:`workflows.chunks`);
 * computes every task's cache key, chained through its inputs' keys and,
   for frame stages that declare ``source_files``, the fingerprint of those
   files (``sources``), and for units with a ``SequencePlan.identities``
@@ -27,6 +29,7 @@ Executors (:mod:`workflows.graph_runners`) run the graph on dask or in-process.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
@@ -41,9 +44,10 @@ from workflows.cache import (
     task_key,
     verify_entry,
 )
+from workflows.chunks import chunk_index, frames_inputs, within_tag
 from workflows.errors import RunOptionsError
 from workflows.plan import RunPlan
-from workflows.stage import SEQUENCE_SCOPE, StageSpec
+from workflows.stage import CHUNK_SCOPE, FRAME_SCOPE, SEQUENCE_SCOPE, StageSpec
 from workflows.status import CACHED, PENDING, SKIPPED
 
 SourcesFingerprint = Callable[[StageSpec, str, int], str]  # (spec, sequence, frame) -> digest
@@ -75,10 +79,13 @@ class Dep:
         id: the task depended on.
         required: False for an optional input: when it fails or is skipped
             the task still runs without it, and its result is partial.
+        within: for a dep on a per-chunk task, the frames of the chunk the
+            task reads: it is partial only where one of them is (else ()).
     """
 
     id: TaskId
     required: bool = True
+    within: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,7 @@ class Task:
         state: ``pending``, ``cached`` or ``skipped`` at build time.
         force: recompute even if the file exists (``--force``).
         reason: why it is skipped (build time), else None.
+        frames, frame_deps: a per-chunk task's frames (its id names the first) and each one's deps (indices).
     """
 
     id: TaskId
@@ -102,6 +110,8 @@ class Task:
     state: str
     force: bool = False
     reason: Optional[str] = None
+    frames: tuple[int, ...] = ()
+    frame_deps: tuple[tuple[int, ...], ...] = ()
 
 
 @dataclass
@@ -154,7 +164,9 @@ def stage_order(specs: Sequence[StageSpec]) -> tuple[str, ...]:
             if inp.stage not in by_name:
                 raise ValueError(f"stage {spec.name} needs unknown stage {inp.stage!r}")
             if by_name[inp.stage].scope == SEQUENCE_SCOPE and spec.scope != SEQUENCE_SCOPE:
-                raise ValueError(f"per-frame stage {spec.name} cannot consume per-sequence stage {inp.stage}")
+                raise ValueError(f"per-{spec.scope} stage {spec.name} cannot consume per-sequence stage {inp.stage}")
+            if by_name[inp.stage].scope == CHUNK_SCOPE and spec.scope != FRAME_SCOPE:
+                raise ValueError(f"per-{spec.scope} stage {spec.name} cannot consume per-chunk stage {inp.stage}")
     order: list[str] = []
     state: dict[str, str] = {}
 
@@ -219,6 +231,7 @@ class _Builder:
         self.verify = verify
         self.digests = {s.name: stage_digest(config, s.config_sections) for s in specs}
         self.tasks: dict[TaskId, Task] = {}
+        self.chunks: dict = {}  # (sequence, chunk_frames) -> frame -> chunk (workflows.chunks.chunk_index)
         self.rerun: dict[TaskId, str] = {}
         self.repaired: dict[TaskId, str] = {}
 
@@ -227,27 +240,58 @@ class _Builder:
         if tid in self.tasks:
             return self.tasks[tid]
         spec = self.specs[stage]
-        deps: list[Dep] = []
-        reason = None
-        for inp in spec.inputs:
-            for offset in inp.offsets:
-                other = frame + offset * self.plan.dilation
-                if other not in available:
-                    if not inp.optional and reason is None:
-                        reason = f"needs {inp.stage} of frame {other}, which sequence {sequence} does not have"
-                    continue
-                dep = self.frame_task(inp.stage, sequence, available, other)
-                if dep.state == SKIPPED:
-                    # Known now and the same on every run: absent, like a sequence end.
-                    if not inp.optional and reason is None:
-                        reason = f"{dep.id.label} is skipped"
-                    continue
-                deps.append(Dep(dep.id, required=not inp.optional))
+        deps, reason, _ = self._input_deps(spec, sequence, available, (frame,))
         sources = ""
         if self.sources is not None and spec.source_files is not None and reason is None:
             sources = self.sources(spec, sequence, frame)
         sources += _unit_identity(self.plan, sequence, frame)
         return self._add(tid, spec, deps, reason, sources)
+
+    def chunk_task(self, stage: str, sequence: str, available: frozenset, frames: tuple[int, ...]) -> Task:
+        tid = TaskId(stage, sequence, frames[0])
+        if tid not in self.tasks:
+            deps, reason, per_frame = self._input_deps(self.specs[stage], sequence, available, frames)
+            task = self._add(tid, self.specs[stage], deps, reason, frames=frames)
+            self.tasks[tid] = dataclasses.replace(task, frame_deps=per_frame)
+        return self.tasks[tid]
+
+    def chunk_of(self, stage: str, sequence: str, frame: int) -> Optional[tuple[int, ...]]:
+        """The planned frames of the chunk of per-chunk ``stage`` that holds ``frame`` (None: none does)."""
+        return chunk_index(self.chunks, self.plan, sequence, self.specs[stage].chunk_frames).get(frame)
+
+    def _input_deps(self, spec: StageSpec, sequence: str, available: frozenset, frames: tuple[int, ...]):
+        """A task's deps over ``frames`` (one, or a chunk's); why it is skipped (or None); each frame's dep indices."""
+        deps: dict[TaskId, Dep] = {}  # a chunk's frames share inputs: each dep once, in first-seen order
+        per_frame: list[list[TaskId]] = []
+        reason = None
+        for frame in frames:
+            per_frame.append([])
+            for inp in spec.inputs:
+                for offset in inp.offsets:
+                    other = frame + offset * self.plan.dilation
+                    dep, why = self._dep_task(inp.stage, sequence, available, other)
+                    if dep is None or dep.state == SKIPPED:
+                        # Known now and the same on every run: absent, like a sequence end.
+                        if not inp.optional and reason is None:
+                            reason = why or f"{dep.id.label} is skipped"
+                        continue
+                    known = deps.get(dep.id, Dep(dep.id, not inp.optional))
+                    within = (*known.within, other) if dep.frames else ()
+                    deps[dep.id] = Dep(dep.id, known.required or not inp.optional, within)
+                    per_frame[-1].append(dep.id)
+        index = {tid: i for i, tid in enumerate(deps)}
+        return list(deps.values()), reason, tuple(tuple(index[t] for t in ids) for ids in per_frame)
+
+    def _dep_task(self, stage: str, sequence: str, available: frozenset, frame: int) -> tuple[Optional[Task], str]:
+        """The task of ``stage`` that serves ``frame`` (a frame's, or its chunk's), or None and why there is none."""
+        if frame not in available:
+            return None, f"needs {stage} of frame {frame}, which sequence {sequence} does not have"
+        if self.specs[stage].scope != CHUNK_SCOPE:
+            return self.frame_task(stage, sequence, available, frame), ""
+        chunk = self.chunk_of(stage, sequence, frame)
+        if chunk is None:
+            return None, f"needs {stage} of frame {frame}, which the run does not plan"
+        return self.chunk_task(stage, sequence, available, chunk), ""
 
     def sequence_task(self, stage: str, sequence: str, frames: Sequence[int]) -> Task:
         spec = self.specs[stage]
@@ -263,8 +307,8 @@ class _Builder:
                 deps.append(Dep(dep.id, required=not inp.optional))
         return self._add(TaskId(stage, sequence, None), spec, deps, reason)
 
-    def _add(self, tid: TaskId, spec: StageSpec, deps: list[Dep], reason: Optional[str], sources: str = "") -> Task:
-        inputs = [(d.id.stage, d.id.frame, self.tasks[d.id].key) for d in deps]
+    def _add(self, tid: TaskId, spec: StageSpec, deps: list, reason: Optional[str], sources="", frames=()) -> Task:
+        inputs = [(d.id.stage, d.id.frame, self._key_for(d)) for d in deps]
         key = task_key(spec.name, spec.version, self.digests[spec.name], self.dataset_id, inputs, sources)
         path = result_path(self.work_dir, tid.sequence, spec.name, tid.frame, key, spec.suffix)
         force = spec.name in self.forced
@@ -277,9 +321,18 @@ class _Builder:
                 state, force = PENDING, True  # force: the worker must not take the cached file either
         else:
             state = PENDING
-        task = Task(tid, key, path, tuple(deps), state, force, reason)
+        task = Task(tid, key, path, tuple(deps), state, force, reason, frames)
         self.tasks[tid] = task
         return task
+
+    def _key_for(self, dep: Dep) -> str:
+        """The key a dep adds to its consumer's: a chunk's only through the inputs of the frames it reads."""
+        task = self.tasks[dep.id]
+        if not dep.within:
+            return task.key
+        inputs = [(d.stage, d.frame, self.tasks[d].key) for d in frames_inputs(task, dep.within)]
+        spec = self.specs[dep.id.stage]  # the chunk's stage, version and config: its code and settings count
+        return task_key(spec.name, spec.version, self.digests[spec.name], self.dataset_id, inputs, within_tag(dep))
 
     def _check(self, tid: TaskId, spec: StageSpec, path: Path) -> Optional[str]:
         """Why a cached result must be computed again (None: it is current)."""
@@ -344,8 +397,10 @@ def build_graph(
         # whole frames finish early instead of one stage over all frames.
         for frame in seq.frames:
             for name in order:
-                if by_name[name].scope != SEQUENCE_SCOPE:
+                if by_name[name].scope == FRAME_SCOPE:
                     builder.frame_task(name, seq.name, available, frame)
+                elif by_name[name].scope == CHUNK_SCOPE:
+                    builder.chunk_task(name, seq.name, available, builder.chunk_of(name, seq.name, frame))
         for name in order:
             if by_name[name].scope == SEQUENCE_SCOPE:
                 builder.sequence_task(name, seq.name, seq.frames)

@@ -15,6 +15,10 @@ Every array file is an ``.npz`` read back with ``allow_pickle=False``; per stage
   ``depth_ratio``, ``ratio_valid``, ``moving``, ``evidence``.
 * match: :func:`save_decision`, npz: ``mask`` (H, W) bool; ``aux`` 0-d str, the JSON of
   :func:`datagen.out.aux_files.aux_document` (instance records and ``neighbours``).
+* links: :func:`save_links`, npz: one key per :class:`~datagen.stages.track_pooling.FrameLinks`
+  field (``classes`` (N,) str; ``next_iou`` (N, M) float64, (N, 0) with ``has_next`` False when None).
+* tracks: :func:`save_tracks`, text: one line per keyframe, ``<t>`` TAB the JSON ``{"instances": [records],
+  "prev", "next"}``, the records as in aux documents (:func:`datagen.out.aux_files.record_documents`).
 * export: :func:`save_json`, JSON: the export's counters, sorted keys.
 
 The match result reuses the aux document (read back with
@@ -36,11 +40,15 @@ from __future__ import annotations
 import io
 import json
 from pathlib import Path
+from typing import Iterator, Mapping, Optional
 
 import numpy as np
 
 from datagen.out import aux_files
-from datagen.stages.types import DepthMaps, FrameDecision, Instances, MatchResult, MovingEvidence
+from datagen.stages.track_pooling import FrameLinks
+from datagen.stages.types import DepthMaps, FrameDecision, InstanceRecord, Instances, MatchResult, MovingEvidence
+
+ChunkDecisions = dict[int, tuple[tuple[InstanceRecord, ...], Optional[int], Optional[int]]]
 
 
 def _save_arrays(path: Path, **arrays: np.ndarray) -> None:
@@ -111,6 +119,69 @@ def load_decision(path: Path) -> FrameDecision:
     doc = json.loads(str(a["aux"]))
     result = MatchResult(a["mask"], aux_files.records_from_aux(doc))
     return FrameDecision(result, doc["neighbours"]["prev"], doc["neighbours"]["next"])
+
+
+def save_links(result: FrameLinks, path: Path) -> None:
+    """Write one frame's summary for the match (keys in the module docstring)."""
+    n = len(result.ids)
+    _save_arrays(
+        path,
+        frame_id=np.array(result.frame_id, np.int64),
+        ids=result.ids,
+        classes=np.array(result.classes, dtype=str),
+        scores=result.scores,
+        pixels=result.pixels,
+        evidence_pixels=result.evidence_pixels,
+        moving_pixels=result.moving_pixels,
+        next_iou=np.zeros((n, 0)) if result.next_iou is None else result.next_iou,
+        has_next=np.array(result.next_iou is not None),
+    )
+
+
+def load_links(path: Path) -> FrameLinks:
+    """The summary :func:`save_links` wrote."""
+    a = _load_arrays(path)
+    return FrameLinks(
+        frame_id=int(a["frame_id"]),
+        ids=a["ids"],
+        classes=tuple(str(c) for c in a["classes"]),
+        scores=a["scores"],
+        pixels=a["pixels"],
+        evidence_pixels=a["evidence_pixels"],
+        moving_pixels=a["moving_pixels"],
+        next_iou=a["next_iou"] if bool(a["has_next"]) else None,
+    )
+
+
+def save_tracks(result: ChunkDecisions, path: Path) -> None:
+    """Write a chunk's decisions: per keyframe, one line: ``<t>``, a tab, the JSON of its records and neighbours."""
+    lines = [
+        f"{f}\t" + json.dumps({"instances": aux_files.record_documents(records), "prev": prev, "next": nxt})
+        for f, (records, prev, nxt) in sorted(result.items())
+    ]
+    Path(path).write_text("".join(line + "\n" for line in lines))
+
+
+def load_tracks(path: Path) -> Mapping[int, tuple]:
+    """The decisions :func:`save_tracks` wrote; a keyframe's line is parsed when it is read (each reads its own)."""
+    return _TrackLines(Path(path).read_text())
+
+
+class _TrackLines(Mapping):
+    """keyframe -> (records, previous, next), from the lines of a tracks file, each parsed on first read."""
+
+    def __init__(self, text: str):
+        self._lines = dict(line.split("\t", 1) for line in text.splitlines())
+
+    def __getitem__(self, frame: int) -> tuple:
+        doc = json.loads(self._lines[str(frame)])
+        return aux_files.records_from_aux(doc), doc["prev"], doc["next"]
+
+    def __iter__(self) -> Iterator[int]:
+        return (int(f) for f in self._lines)
+
+    def __len__(self) -> int:
+        return len(self._lines)
 
 
 def save_json(result: dict, path: Path) -> None:
