@@ -45,8 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--unrecorded-masks",
         action="store_true",
-        help="--masks has no record.json (masks made by another tool, official layout): pack them as they are "
-        "(a folder with a record is still checked against it)",
+        help="--masks has no build-masks record (masks made by another tool, official layout): pack them as they "
+        "are (a folder with a record is still checked against it)",
     )
     p.add_argument("--out", type=Path, required=True, help="shard folder (manifest.json and shard-*.h5)")
     p.add_argument(

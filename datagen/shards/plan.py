@@ -114,6 +114,17 @@ def _expected(previous: Optional[tuple[str, str]], key: str) -> Optional[str]:
     return previous[1] if previous is not None and previous[0] == key else None
 
 
+def _checked_masks(masks: Path, samples: Sequence, target_hw: tuple[int, int], unrecorded: bool) -> bool:
+    """Check the masks of ``samples`` (present, of the target size, in the record); True when ignore masks are packed."""
+    keys = [(s.sequence, s.frame_id) for s in samples]
+    check_masks_exist(masks, keys)
+    ignore = has_ignore_masks(masks, keys)
+    _check_mask_sizes(masks, samples, target_hw, ignore)
+    # what the record vouches for, under one config (hold reading_masks(masks) meanwhile)
+    check_recorded(masks, keys, ignore, unrecorded)
+    return ignore
+
+
 def plan_build(
     dataset: Path,
     sequences: Sequence[str],
@@ -158,14 +169,8 @@ def plan_build(
             f"in sequences {', '.join(sequences)}",
             dataset,
         )
-    if masks is not None:
-        masks = Path(masks).resolve()
-        check_masks_exist(masks, ((s.sequence, s.frame_id) for s in samples))
-    ignore = masks is not None and has_ignore_masks(masks, ((s.sequence, s.frame_id) for s in samples))
-    if masks is not None:
-        _check_mask_sizes(masks, samples, tuple(data.target_size), ignore)
-        # what the record vouches for, under one config (hold reading_masks(masks) meanwhile)
-        check_recorded(masks, [(s.sequence, s.frame_id) for s in samples], ignore, unrecorded_masks)
+    masks = None if masks is None else Path(masks).resolve()
+    ignore = masks is not None and _checked_masks(masks, samples, tuple(data.target_size), unrecorded_masks)
     by_name = {r.name: r for r in readers}
     _check_depth_headers(by_name, samples)
     layout = ShardLayout(

@@ -117,7 +117,9 @@ def _decide(scored: Mapping[int, _Scored], frame_id: int, step: int, match: Matc
         frames = chain if tracking else chain[:1]
         index, iou = follow_links(len(scored[frame_id].ids), len(frames), _stepper(scored, frame_id, sign, step, match))
         sides.append((frames, index, iou))
-    records = decide_instances(scored[frame_id], sides, match.moving_ratio_threshold, tracking)
+    records = decide_instances(
+        scored[frame_id], sides, match.moving_ratio_threshold, tracking, match.weighting, match.min_ratios
+    )
     before, after = frame_id - step, frame_id + step
     return records, before if before in scored else None, after if after in scored else None
 

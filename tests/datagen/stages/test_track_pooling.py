@@ -63,6 +63,8 @@ def test_summaries_decide_as_masks(seed, track_frames, mutual):
     if seed % 2:
         moving = dataclasses.replace(moving, ratio_over="mask")
     match = dataclasses.replace(MatchConfig(), track_frames=track_frames, mutual=mutual, iou_threshold=0.2)
+    # Every pooling option reaches the summaries' path too (weighting, min_ratios).
+    match = dataclasses.replace(match, weighting=["none", "iou"][(seed // 2) % 2], min_ratios=1 + seed % 3)
     links = {
         f: frame_links(f, inst, ev, data[f + dilation][0] if f + dilation in data else None)
         for f, (inst, ev) in data.items()
