@@ -115,7 +115,7 @@ def _expected(previous: Optional[tuple[str, str]], key: str) -> Optional[str]:
 
 
 def _checked_masks(masks: Path, samples: Sequence, target_hw: tuple[int, int], unrecorded: bool) -> bool:
-    """Check the masks of ``samples`` (present, of the target size, in the record); True when ignore masks are packed."""
+    """Check the masks of ``samples`` (present, of the target size, in the record); True when ignore masks pack."""
     keys = [(s.sequence, s.frame_id) for s in samples]
     check_masks_exist(masks, keys)
     ignore = has_ignore_masks(masks, keys)
