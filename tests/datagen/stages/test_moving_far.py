@@ -2,17 +2,13 @@
 
 import numpy as np
 import pytest
-from helpers.mask_scenes import uint8_image
-from helpers.monorec_scenes import Plane, intrinsics, pose, render
+from helpers.box_scenes import H, W, render_box_scene
+from helpers.monorec_scenes import Plane
 
 from datagen.config import load_pipeline_config
 from datagen.stages.moving_far import FarViews, best_inverse_depth, far_decisions, far_evidence, sweep
 from datagen.stages.types import Instances
-from datagen.stages.views import KeyframeViews
 
-H, W = 96, 192
-FOCAL = 150.0
-BASELINE = 0.5
 BOX_Z = 30.0  # metres: 0.5 px of static motion per frame where the box is, 2.5 px of stereo disparity
 K = 6  # frames t-6 .. t+6
 RANGE = (0.0025, 0.33)
@@ -22,35 +18,12 @@ SWEEP = dict(inverse_depth_range=RANGE, steps=64, min_margin=0.1, min_pixels=10,
 def far_scene(box_speed: float):
     """A textured box face 3 m right of the camera's path at BOX_Z (moving towards the camera at
     ``box_speed`` m/frame) before a far textured wall; the camera drives forward 1 m/frame."""
-    k = intrinsics(H, W, FOCAL)
 
     def planes(frame: int):
         box = Plane(BOX_Z - box_speed * frame, seed=2, x_range=(2.0, 5.0), y_range=(-1.0, 1.0))
         return [Plane(200.0, seed=1), box]
 
-    images, depths = {}, {}
-    for f in range(-K, K + 1):
-        img, d = render(planes(f), k, pose(z=float(f)), H, W)
-        images[f], depths[f] = uint8_image(img), d[0].numpy()
-    right, _ = render(planes(0), k, pose(x=BASELINE), H, W)
-    s = np.eye(4, dtype=np.float32)
-    s[0, 3] = BASELINE
-    views = KeyframeViews(
-        frame_id=0,
-        keyframe=images[0],
-        pose=pose().numpy(),
-        intrinsics=k.numpy(),
-        stereo=uint8_image(right),
-        stereo_transform=s,
-        frame_ids=(-1, 1),
-        frames=(images[-1], images[1]),
-        frame_poses=(pose(z=-1.0).numpy(), pose(z=1.0).numpy()),
-    )
-    ids = tuple(f for j in range(2, K + 1) for f in (-j, j))
-    far = FarViews(ids, tuple(images[f] for f in ids), tuple(pose(z=float(f)).numpy() for f in ids))
-    box = np.abs(depths[0] - BOX_Z) < 0.01
-    instances = Instances(box[None], ("car",), np.ones(1, np.float32), np.array([1001]))
-    return views, far, instances
+    return render_box_scene(planes, BOX_Z, K)
 
 
 @pytest.fixture(scope="module")

@@ -2,17 +2,13 @@
 
 import numpy as np
 import pytest
-from helpers.mask_scenes import uint8_image
-from helpers.monorec_scenes import Plane, intrinsics, pose, render
+from helpers.box_scenes import render_box_scene
+from helpers.monorec_scenes import Plane
 
-from datagen.stages.moving_far import FarEvidence, FarViews, far_evidence
+from datagen.stages.moving_far import FarEvidence, far_evidence
 from datagen.stages.moving_residual import depth_test, residual_decisions, small_instances, static_residuals
 from datagen.stages.types import Instances
-from datagen.stages.views import KeyframeViews
 
-H, W = 96, 192
-FOCAL = 150.0
-BASELINE = 0.5
 BOX_Z = 12.0  # metres: about 2 px of static motion per frame where the box is, 6 px of stereo disparity
 K = 4  # frames t-4 .. t+4
 RANGE = (0.0025, 0.33)
@@ -22,36 +18,13 @@ SWEEP = dict(inverse_depth_range=RANGE, steps=64, min_pixels=10, max_pixels=128,
 def box_scene(towards: float = 0.0, across: float = 0.0):
     """A textured box face 3 m right of the camera's path at BOX_Z before a far textured wall, moving
     ``towards`` the camera and ``across`` its path (m/frame); the camera drives forward 1 m/frame."""
-    k = intrinsics(H, W, FOCAL)
 
     def planes(frame: int):
         x0 = 2.0 + across * frame
         box = Plane(BOX_Z - towards * frame, seed=2, x_range=(x0, x0 + 2.0), y_range=(-1.0, 1.0))
         return [Plane(200.0, seed=1), box]
 
-    images, depths = {}, {}
-    for f in range(-K, K + 1):
-        img, d = render(planes(f), k, pose(z=float(f)), H, W)
-        images[f], depths[f] = uint8_image(img), d[0].numpy()
-    right, _ = render(planes(0), k, pose(x=BASELINE), H, W)
-    s = np.eye(4, dtype=np.float32)
-    s[0, 3] = BASELINE
-    views = KeyframeViews(
-        frame_id=0,
-        keyframe=images[0],
-        pose=pose().numpy(),
-        intrinsics=k.numpy(),
-        stereo=uint8_image(right),
-        stereo_transform=s,
-        frame_ids=(-1, 1),
-        frames=(images[-1], images[1]),
-        frame_poses=(pose(z=-1.0).numpy(), pose(z=1.0).numpy()),
-    )
-    ids = tuple(f for j in range(2, K + 1) for f in (-j, j))
-    far = FarViews(ids, tuple(images[f] for f in ids), tuple(pose(z=float(f)).numpy() for f in ids))
-    box = np.abs(depths[0] - BOX_Z) < 0.01
-    instances = Instances(box[None], ("car",), np.ones(1, np.float32), np.array([1001]))
-    return views, far, instances
+    return render_box_scene(planes, BOX_Z, K)
 
 
 def residual(scene):
