@@ -156,7 +156,8 @@ def load_links(path: Path) -> FrameLinks:
 def save_tracks(result: ChunkDecisions, path: Path) -> None:
     """Write a chunk's decisions: per keyframe, one line: ``<t>``, a tab, the JSON of its records and neighbours."""
     lines = [
-        f"{f}\t" + json.dumps({"instances": aux_files.record_documents(records), "prev": prev, "next": nxt})
+        f"{f}\t"
+        + json.dumps({"instances": aux_files.record_documents(records), "prev": prev, "next": nxt}, allow_nan=False)
         for f, (records, prev, nxt) in sorted(result.items())
     ]
     Path(path).write_text("".join(line + "\n" for line in lines))
