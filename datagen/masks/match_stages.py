@@ -17,11 +17,9 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-import numpy as np
-
 from datagen.config import PipelineConfig
 from datagen.masks.stage_results import load_decision, load_links, load_tracks, save_decision, save_links, save_tracks
-from datagen.stages.matching import MOVING
+from datagen.stages.matching import accepted_mask
 from datagen.stages.track_pooling import FrameLinks, decide_chunk, frame_links
 from datagen.stages.types import FrameDecision, MatchResult
 from workflows import CHUNK_SCOPE, StageInput, StageSpec
@@ -53,12 +51,7 @@ def compute_match(ctx: Any, sequence: str, frame_id: int, inputs: Mapping) -> Fr
     chunk = next(inputs[(s, f)] for s, f in inputs if s == TRACKS_STAGE)
     records, previous, following = chunk[frame_id]
     instances = inputs[("instances", frame_id)]
-    accepted = np.array([r.decision == MOVING for r in records], bool)
-    if accepted.any():
-        mask = instances.masks[accepted].any(axis=0)
-    else:
-        mask = np.zeros(instances.masks.shape[1:], bool)
-    return FrameDecision(MatchResult(mask, records), previous, following)
+    return FrameDecision(MatchResult(accepted_mask(instances, records), records), previous, following)
 
 
 def links_spec() -> StageSpec:

@@ -27,6 +27,7 @@ Two steps, so a runner scores each frame once and reuses it as t-k..t+k:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
@@ -86,7 +87,7 @@ class ScoredInstances:
         """(N,) float32 detection scores."""
         return self.instances.scores
 
-    @property
+    @cached_property  # read per instance while deciding: count the masks once
     def pixels(self) -> np.ndarray:
         """(N,) int64 pixels of each mask."""
         return np.count_nonzero(self.instances.masks, axis=(1, 2)).astype(np.int64)
@@ -205,9 +206,7 @@ def match_frame(
         sides.append((frames, index, iou))
 
     records = decide_instances(current, sides, moving_ratio_threshold, tracking, weighting, min_ratios)
-    accepted = np.array([r.decision == MOVING for r in records], bool)
-    mask = inst.masks[accepted].any(axis=0) if accepted.any() else np.zeros(inst.masks.shape[1:], bool)
-    return MatchResult(mask=mask, records=records)
+    return MatchResult(mask=accepted_mask(inst, records), records=records)
 
 
 def decide_instances(
@@ -378,6 +377,14 @@ def decide_keyframe(
         **track,
     )
     return FrameDecision(result, previous if before is not None else None, following if after is not None else None)
+
+
+def accepted_mask(instances: Instances, records: Sequence[InstanceRecord]) -> np.ndarray:
+    """(H, W) bool: the aux mask, the union of the instances decided moving (``records`` in instance order)."""
+    accepted = np.array([r.decision == MOVING for r in records], bool)
+    if not accepted.any():
+        return np.zeros(instances.masks.shape[1:], bool)
+    return instances.masks[accepted].any(axis=0)
 
 
 def undecided_pixels(result: MatchResult, instances: Instances) -> np.ndarray:
