@@ -216,12 +216,13 @@ def compare(args: argparse.Namespace, old_code: Path) -> None:
 def rank_times(args: argparse.Namespace) -> dict[str, list[float]]:
     """One rank of ``--nproc``: its step times per stage, on its share of the global batch, through DDP."""
     from monorec.training import distributed
+    from monorec.training.launch import cpu_threads
 
     ranks = distributed.from_environment()
     device = torch.device(args.device, ranks.local_rank) if args.device == "cuda" else torch.device("cpu")
     if device.type == "cuda":
         torch.cuda.set_device(device)
-    torch.set_num_threads(args.threads or max(1, (os.cpu_count() or 1) // args.nproc))
+    torch.set_num_threads(args.threads or cpu_threads(args.nproc))
     height, width = common.parse_size(args.size)
     sample, target = random_batch(args.batch // args.nproc, height, width, device)
     # torchrun's environment (env://); one rank too, with --ddp
@@ -275,8 +276,9 @@ def main() -> None:
     device = torch.device(args.device)
     if args.nproc > 1 or args.ddp:
         from monorec.training import distributed
+        from monorec.training.launch import cpu_threads
 
-        threads = args.threads or max(1, (os.cpu_count() or 1) // args.nproc)
+        threads = args.threads or cpu_threads(args.nproc)
         where = f"{args.nproc} rank(s), DDP on {distributed.backend(device)}"
         what = torch.cuda.get_device_name() if device.type == "cuda" else f"CPU, {threads} thread(s) per rank"
         print(f"training step, {height}x{width}, global batch {args.batch}, {where}, {what}, {args.steps} steps")

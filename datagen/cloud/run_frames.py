@@ -52,7 +52,8 @@ def cloud_frames(
         folder = names.mask_dir(out, sequence)
         raise CloudError(f"{folder}: no masks of sequence {sequence} (run build-masks into {out} first)")
     if only is not None:
-        found = [f for f in found if f in set(only)]
+        keep = set(only)
+        found = [f for f in found if f in keep]
         if not found:
             raise CloudError(
                 f"{names.mask_dir(out, sequence)}: no mask of sequence {sequence} is in {names.record_path(out)} "

@@ -7,11 +7,11 @@ at :func:`datagen.out.names.run_report_path`; the page is rendered by
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Optional
 
 from base import write_text_atomic
+from datagen.out.json_text import read_json
 from datagen.out.names import report_page_path, run_report_path
 
 
@@ -22,12 +22,7 @@ def read_run_report(out: Path) -> Optional[dict]:
         ValueError: the file is not valid JSON (the message names it).
     """
     path = run_report_path(out)
-    if not path.is_file():
-        return None
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON: {exc}") from None
+    return read_json(path, "run report") if path.is_file() else None
 
 
 def write_report_page(out: Path, html: str) -> Path:

@@ -36,7 +36,7 @@ from datagen.out import names
 from datagen.out.aux_files import aux_frames, preview_frames, read_aux
 from datagen.out.cloud_record import read_cloud_record
 from datagen.out.evaluation_file import evaluation_problem, saved_evaluation
-from datagen.out.owned import stray_files
+from datagen.out.owned import sequences_in, stray_files
 from datagen.out.record import OutputRecord
 from datagen.out.report_files import read_run_report
 from datagen.out.run_config import recorded_config_text
@@ -101,12 +101,6 @@ class ReportContents:
         return task_s / frames if frames and task_s is not None else None
 
 
-def sequences_of(out: Path) -> list[str]:
-    """The sequences that have a folder under ``OUT/sequences``."""
-    folder = names.sequences_dir(out)
-    return sorted(p.name for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
-
-
 def evenly_spaced(items: list, limit: int = MAX_THUMBNAILS) -> list:
     """At most ``limit`` items, evenly spaced, first and last included."""
     if len(items) <= limit:
@@ -164,7 +158,7 @@ def read_contents(out: Path, evaluation: Optional[tuple[dict, str]] = None) -> R
         contents.run_report = None
     contents.config_text = recorded_config_text(out)
     _strays(contents)
-    for sequence in sequences_of(out):
+    for sequence in sequences_in(out):
         _decisions(contents, sequence)
     contents.thumbnails = evenly_spaced(contents.previews)
     if evaluation is not None:

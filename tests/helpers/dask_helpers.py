@@ -245,12 +245,3 @@ def write_tls_files(folder: Path):
     cert.write_text(made.tls_ca_file)
     key.write_text(made.tls_client_key)
     return TLSFiles(str(cert), str(cert), str(key))
-
-
-def tls_security(files):
-    """The ``distributed.security.Security`` of a client holding ``files`` (a TLSFiles)."""
-    from distributed.security import Security
-
-    return Security(
-        require_encryption=True, tls_ca_file=files.ca_file, tls_client_cert=files.cert, tls_client_key=files.key
-    )

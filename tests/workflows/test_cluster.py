@@ -11,7 +11,7 @@ import subprocess
 
 import psutil
 import pytest
-from helpers.dask_helpers import external_cluster, tls_security, write_tls_files
+from helpers.dask_helpers import external_cluster, write_tls_files
 from toy_run import Behaviour
 from wf_support import HERE, output_files, run_toy
 
@@ -23,6 +23,7 @@ from workflows.cluster import (
     connect,
     is_loopback,
     local_cluster,
+    security_for,
 )
 
 REPO = HERE.parents[1]
@@ -136,7 +137,7 @@ def test_a_local_cluster_with_the_users_tls_files(reference, tmp_path):
     with connect(ClusterOptions(workers=1, tls=files)) as conn:
         address = conn.client.scheduler_info()["address"]
         assert address.startswith("tls://127.0.0.1:") and "TLS, your certificates" in conn.description
-        with Client(address, security=tls_security(files), set_as_default=False) as other:  # e.g. more workers
+        with Client(address, security=security_for(files), set_as_default=False) as other:  # e.g. more workers
             assert len(other.scheduler_info()["workers"]) == 1
         assert _refused(address)
     dataset, expected = reference

@@ -32,7 +32,6 @@ from helpers.dask_helpers import (
     kill_group,
     output_files,
     start_session,
-    tls_security,
     write_tls_files,
 )
 from helpers.mask_cli import CONFIG
@@ -44,6 +43,7 @@ from datagen.masks.pipeline import mask_specs
 from datagen.synth import synthesize
 from workflows.cache import read_manifest
 from workflows.chunks import chunks
+from workflows.cluster import security_for
 
 REPO = Path(__file__).resolve().parents[3]
 TESTS = REPO / "tests"
@@ -226,7 +226,7 @@ def test_a_worker_killed_mid_task_is_replaced_and_the_run_completes(synth, refer
             found = ADDRESS.search(line)
             if found and killer is None:
                 killer = threading.Thread(
-                    target=_kill_a_busy_worker, args=(found.group(1), tls_security(tls), killed, stop), daemon=True
+                    target=_kill_a_busy_worker, args=(found.group(1), security_for(tls), killed, stop), daemon=True
                 )
                 killer.start()
         if killer is not None:
