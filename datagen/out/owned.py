@@ -136,7 +136,9 @@ def stray_files(out: names.PathLike, recorded: Mapping[str, object]) -> list[str
 
 def describe_strays(strays: list[str]) -> str:
     """``N file(s) ... : a, b, ... (and M more)``: one line for the printed summary."""
-    shown = ", ".join(strays[:STRAYS_SHOWN]) + (f" (and {len(strays) - STRAYS_SHOWN} more)" if len(strays) > STRAYS_SHOWN else "")
+    shown = ", ".join(strays[:STRAYS_SHOWN]) + (
+        f" (and {len(strays) - STRAYS_SHOWN} more)" if len(strays) > STRAYS_SHOWN else ""
+    )
     return f"{len(strays)} file(s) in OUT's folders are not in its record (kept, and ignored): {shown}"
 
 
@@ -186,17 +188,11 @@ def check_output_path(
         name = path.resolve().relative_to(Path(out).resolve()).as_posix()
     except ValueError:
         return  # outside OUT
-    top = name.split("/")[0]
-    parts = name.split("/")
-    owned_folder = top == names.WORK_DIR_NAME or (
-        len(parts) > 3 and top == names.SEQUENCES_DIR and parts[2] in OWNED_SEQUENCE_DIRS
-    )
-    fixed = name in (*ROOT_FILES, names.LOCK_NAME) or (
-        len(parts) == 3 and top == names.SEQUENCES_DIR and parts[2] in SEQUENCE_FILES
-    )
+    # What a run may delete, plus the stage cache and the lock (never deleted, never to be overwritten either).
+    own = is_own_file(name) or name.split("/")[0] == names.WORK_DIR_NAME or name == names.LOCK_NAME
     entry = recorded.get(name)
     others = entry is not None and entry.get("stage") != own_stage
-    if name not in set(allowed) and (owned_folder or fixed or others):
+    if name not in set(allowed) and (own or others):
         whose = f"written by {entry.get('stage')}" if entry is not None else "a name of OUT's layout"
         raise OutputPathError(
             f"{option} {path} is one of OUT's own files ({name}: {whose}, docs/mask-layout.md); "
